@@ -37,7 +37,10 @@ fn mass_culling_keeps_exactly_the_pairs_above_eps() {
         }
         assert!(stats.pairs_evaluated < stats.pairs_total / 2, "index must skip far pairs: {stats:?}");
         let exact_dropped: f64 = (0..full.len()).map(|i| full.lobe(i).weight[0].abs()).filter(|w| *w <= eps).sum();
-        assert!((stats.dropped_mass_exact[0] <= exact_dropped * (1.0 + 1e-12)) && stats.dropped_mass_bound[0] >= exact_dropped * (1.0 - 1e-12));
+        assert!(
+            (stats.dropped_mass_exact[0] <= exact_dropped * (1.0 + 1e-12))
+                && stats.dropped_mass_bound[0] >= exact_dropped * (1.0 - 1e-12)
+        );
         assert_eq!(culled.meta["cull"]["pairs_kept"], expected.len());
     }
 }
@@ -122,5 +125,20 @@ fn results_are_bitwise_deterministic() {
     let a = ops::apply(&k, &g, &p).unwrap().0;
     for _ in 0..3 {
         assert_eq!(ops::apply(&k, &g, &p).unwrap().0, a);
+    }
+}
+
+#[test]
+fn engine_matches_the_plain_reference_loop() {
+    let (k, g) = gilo::core::synthetic::apply_bench_case(2, 2, 50, 20, 3).unwrap();
+    let fast = ops::apply(&k, &g, &CullPolicy::NONE).unwrap().0;
+    let slow = gilo::core::reference::apply_naive(&k, &g).unwrap();
+    assert_eq!(fast.len(), slow.len());
+    for i in 0..fast.len() {
+        let (a, b) = (fast.lobe(i), slow.lobe(i));
+        assert!((a.weight[0] - b.weight[0]).abs() <= 1e-12 * b.weight[0].abs().max(1e-300));
+        for (x, y) in a.mean.iter().chain(a.cov).zip(b.mean.iter().chain(b.cov)) {
+            assert!((x - y).abs() <= 1e-12 * (1.0 + y.abs()));
+        }
     }
 }

@@ -154,7 +154,10 @@ fn invalid_input_is_rejected_with_a_reason() {
     assert!(matches!(nan.validate(), Err(GiloError::NonFinite(_))));
     let mut k = single(1.0, &[0.0, 0.0], &[1.0, 0.0, 0.0, 1.0]);
     k.set_out_dim(Some(1)).unwrap();
-    assert!(matches!(ops::apply(&k, &single(1.0, &[0.0, 0.0], &[1.0, 0.0, 0.0, 1.0]), &CullPolicy::NONE), Err(GiloError::Dimension(_))));
+    assert!(matches!(
+        ops::apply(&k, &single(1.0, &[0.0, 0.0], &[1.0, 0.0, 0.0, 1.0]), &CullPolicy::NONE),
+        Err(GiloError::Dimension(_))
+    ));
     assert!(ops::apply(&k, &g, &CullPolicy { mass_eps: Some(-1.0), sigma_k: None }).is_err());
     assert!(ops::apply(&k, &g, &CullPolicy { mass_eps: None, sigma_k: Some(f64::NAN) }).is_err());
     assert!(Mixture::new(9, 1).is_err() && Mixture::new(0, 1).is_err() && Mixture::new(2, 0).is_err());

@@ -6,10 +6,8 @@ use common::*;
 use gilo::core::{CullPolicy, Mixture, ops};
 
 fn close_at_points(a: &Mixture, b: &Mixture, points: &[Vec<f64>], tol: f64, what: &str) {
-    let pairs: Vec<(f64, f64)> = points
-        .iter()
-        .flat_map(|p| a.eval(p).unwrap().into_iter().zip(b.eval(p).unwrap()))
-        .collect();
+    let pairs: Vec<(f64, f64)> =
+        points.iter().flat_map(|p| a.eval(p).unwrap().into_iter().zip(b.eval(p).unwrap())).collect();
     let err = max_rel_error(&pairs);
     assert!(err <= tol, "{what}: rel error {err:e}");
 }

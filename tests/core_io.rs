@@ -54,9 +54,17 @@ fn bad_files_give_errors_naming_the_file_and_problem() {
     let cases = [
         ("trunc.json", r#"{"dim": 2, "gaussians": [{"weight": 1"#, "invalid JSON"),
         ("nospd.json", r#"{"dim": 1, "gaussians": [{"weight": 1, "mean": [0], "cov": [[-1]]}]}"#, "positive definite"),
-        ("shape.json", r#"{"dim": 2, "gaussians": [{"weight": 1, "mean": [0], "cov": [[1,0],[0,1]]}]}"#, "mean has 1 entries"),
+        (
+            "shape.json",
+            r#"{"dim": 2, "gaussians": [{"weight": 1, "mean": [0], "cov": [[1,0],[0,1]]}]}"#,
+            "mean has 1 entries",
+        ),
         ("dim.json", r#"{"dim": 12, "gaussians": []}"#, "outside 1..=8"),
-        ("chan.json", r#"{"dim": 1, "channels": 2, "gaussians": [{"weight": 1, "mean": [0], "cov": [[1]]}]}"#, "weight must be 2"),
+        (
+            "chan.json",
+            r#"{"dim": 1, "channels": 2, "gaussians": [{"weight": 1, "mean": [0], "cov": [[1]]}]}"#,
+            "weight must be 2",
+        ),
         ("garbage.safetensors", "not a safetensors file", "invalid safetensors"),
     ];
     for (name, text, needle) in cases {

@@ -25,10 +25,7 @@ pub struct CullPolicy {
 
 impl CullPolicy {
     /// No culling: every pair is emitted.
-    pub const NONE: CullPolicy = CullPolicy {
-        mass_eps: None,
-        sigma_k: None,
-    };
+    pub const NONE: CullPolicy = CullPolicy { mass_eps: None, sigma_k: None };
 
     /// True when any rule is set.
     pub fn is_active(&self) -> bool {
@@ -233,15 +230,11 @@ impl CullIndex {
         self.nodes.push(node);
         if end - start > LEAF_SIZE {
             let n = &self.nodes[id];
-            let axis = (0..d)
-                .max_by(|&a, &b| (n.hi[a] - n.lo[a]).total_cmp(&(n.hi[b] - n.lo[b])))
-                .unwrap_or(0);
+            let axis = (0..d).max_by(|&a, &b| (n.hi[a] - n.lo[a]).total_cmp(&(n.hi[b] - n.lo[b]))).unwrap_or(0);
             let mid = start + (end - start) / 2;
             let bounds = &self.bounds;
             self.order[start..end].select_nth_unstable_by(mid - start, |&a, &b| {
-                bounds[a as usize].mean[axis]
-                    .total_cmp(&bounds[b as usize].mean[axis])
-                    .then(a.cmp(&b))
+                bounds[a as usize].mean[axis].total_cmp(&bounds[b as usize].mean[axis]).then(a.cmp(&b))
             });
             let l = self.build_node(start, mid);
             let r = self.build_node(mid, end);

@@ -48,10 +48,7 @@ impl GiloError {
     pub fn in_file(self, path: impl Into<PathBuf>) -> GiloError {
         match self {
             already @ GiloError::InFile { .. } => already,
-            other => GiloError::InFile {
-                path: path.into(),
-                source: Box::new(other),
-            },
+            other => GiloError::InFile { path: path.into(), source: Box::new(other) },
         }
     }
 }

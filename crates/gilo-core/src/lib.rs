@@ -12,6 +12,8 @@ pub mod linalg;
 pub mod mixture;
 pub mod ops;
 mod pairwise;
+pub mod reference;
+pub mod synthetic;
 
 pub use cull::{CullPolicy, CullStats};
 pub use error::{GiloError, Result};

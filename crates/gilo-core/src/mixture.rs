@@ -114,9 +114,7 @@ impl Mixture {
     pub fn kernel_split(&self, what: &str) -> Result<(usize, usize)> {
         match self.out_dim {
             Some(k) => Ok((k, self.dim - k)),
-            None => Err(GiloError::Dimension(format!(
-                "{what} must be a kernel (a mixture with out_dim)"
-            ))),
+            None => Err(GiloError::Dimension(format!("{what} must be a kernel (a mixture with out_dim)"))),
         }
     }
 
@@ -185,6 +183,21 @@ impl Mixture {
         }
         self.push_unchecked(weight, mean, cov);
         Ok(())
+    }
+
+    /// A mixture with this one's shape over the given flat storage (no metadata); the caller
+    /// guarantees the lengths are whole lobes of the same count.
+    pub(crate) fn with_storage(&self, weights: Vec<f64>, means: Vec<f64>, covs: Vec<f64>) -> Mixture {
+        debug_assert_eq!(weights.len() / self.channels, means.len() / self.dim);
+        Mixture {
+            dim: self.dim,
+            out_dim: self.out_dim,
+            channels: self.channels,
+            weights,
+            means,
+            covs,
+            meta: Map::new(),
+        }
     }
 
     /// Appends a lobe whose slice lengths the caller guarantees.
@@ -276,18 +289,11 @@ impl<'a> Evaluator<'a> {
         let mut log_norm = Vec::with_capacity(mixture.len());
         for (i, l) in chol.chunks_exact_mut(d * d).enumerate() {
             if !linalg::cholesky_in_place(l, d) {
-                return Err(GiloError::NotSpd {
-                    index: i,
-                    why: "Cholesky factorisation failed".into(),
-                });
+                return Err(GiloError::NotSpd { index: i, why: "Cholesky factorisation failed".into() });
             }
             log_norm.push(-0.5 * (d as f64 * linalg::LN_2PI + linalg::log_det_from_cholesky(l, d)));
         }
-        Ok(Self {
-            mixture,
-            chol,
-            log_norm,
-        })
+        Ok(Self { mixture, chol, log_norm })
     }
 
     /// Adds the mixture's value at `point` into `out` (`channels` values, zeroed first).
@@ -295,10 +301,7 @@ impl<'a> Evaluator<'a> {
         let m = self.mixture;
         let d = m.dim;
         if point.len() != d || out.len() != m.channels {
-            return Err(GiloError::Dimension(format!(
-                "point has {} coordinates, mixture has dim {d}",
-                point.len()
-            )));
+            return Err(GiloError::Dimension(format!("point has {} coordinates, mixture has dim {d}", point.len())));
         }
         out.fill(0.0);
         let mut r = [0.0; MAX_DIM];

@@ -22,11 +22,14 @@ pub struct StreamOptions {
     pub chunk_lobes: usize,
 }
 
+impl StreamOptions {
+    /// One chunk holding everything: what the collecting forms use, since they hold it all anyway.
+    pub const WHOLE: StreamOptions = StreamOptions { chunk_lobes: usize::MAX };
+}
+
 impl Default for StreamOptions {
     fn default() -> Self {
-        Self {
-            chunk_lobes: StreamConfig::default().chunk_lobes,
-        }
+        Self { chunk_lobes: StreamConfig::default().chunk_lobes }
     }
 }
 
@@ -39,14 +42,18 @@ fn collect_stream(
     mut out: Mixture,
     policy: &CullPolicy,
 ) -> Result<(Mixture, CullStats)> {
-    let mut chunks = Vec::new();
-    let stats = run(&mut |m| {
-        chunks.push(m);
-        Ok(())
+    let mut first = true;
+    let stats = run(&mut |chunk| {
+        if std::mem::take(&mut first) && out.is_empty() {
+            // Take the first chunk as the result's storage instead of copying it.
+            let meta = std::mem::take(&mut out.meta);
+            out = chunk;
+            out.meta = meta;
+            Ok(())
+        } else {
+            out.extend_from(&chunk)
+        }
     })?;
-    for c in &chunks {
-        out.extend_from(c)?;
-    }
     out.meta.insert("cull".into(), stats.to_json(policy));
     Ok((out, stats))
 }
@@ -56,11 +63,7 @@ fn collect_stream(
 /// lobe. The culling statistics are also recorded in the output's `meta.cull`.
 pub fn apply(kernel: &Mixture, input: &Mixture, policy: &CullPolicy) -> Result<(Mixture, CullStats)> {
     let template = apply_template(kernel, input)?;
-    collect_stream(
-        |sink| apply_stream(kernel, input, policy, StreamOptions::default(), sink),
-        template,
-        policy,
-    )
+    collect_stream(|sink| apply_stream(kernel, input, policy, StreamOptions::WHOLE, sink), template, policy)
 }
 
 fn apply_template(kernel: &Mixture, input: &Mixture) -> Result<Mixture> {
@@ -92,18 +95,14 @@ pub fn apply_stream(
 }
 
 fn config(options: StreamOptions) -> StreamConfig {
-    StreamConfig {
-        chunk_lobes: options.chunk_lobes.max(1),
-    }
+    StreamConfig { chunk_lobes: options.chunk_lobes.max(1) }
 }
 
 fn compose_template(k1: &Mixture, k2: &Mixture) -> Result<Mixture> {
     let (nx, ny) = k1.kernel_split("the first kernel of a composition")?;
     let (ny2, nz) = k2.kernel_split("the second kernel of a composition")?;
     if ny != ny2 {
-        return Err(GiloError::Dimension(format!(
-            "K1 has {ny} input coordinates but K2 has {ny2} output coordinates"
-        )));
+        return Err(GiloError::Dimension(format!("K1 has {ny} input coordinates but K2 has {ny2} output coordinates")));
     }
     let mut t = Mixture::new(nx + nz, broadcast_channels(k1.channels(), k2.channels())?)?;
     t.set_out_dim(Some(nx))?;
@@ -115,11 +114,7 @@ fn compose_template(k1: &Mixture, k2: &Mixture) -> Result<Mixture> {
 /// K12 has dim `K1.out_dim + (K2.dim − K2.out_dim)` and out_dim `K1.out_dim`.
 pub fn compose(k1: &Mixture, k2: &Mixture, policy: &CullPolicy) -> Result<(Mixture, CullStats)> {
     let template = compose_template(k1, k2)?;
-    collect_stream(
-        |sink| compose_stream(k1, k2, policy, StreamOptions::default(), sink),
-        template,
-        policy,
-    )
+    collect_stream(|sink| compose_stream(k1, k2, policy, StreamOptions::WHOLE, sink), template, policy)
 }
 
 /// Streaming [`compose`].
@@ -144,7 +139,7 @@ pub fn compose_stream(
 fn pair_all(left: &PairSide, right: &PairSide, template: Mixture) -> Result<Mixture> {
     let policy = CullPolicy::NONE;
     collect_stream(
-        |sink| pairwise_stream(left, right, &policy, &template, StreamConfig::default(), sink),
+        |sink| pairwise_stream(left, right, &policy, &template, config(StreamOptions::WHOLE), sink),
         template.clone(),
         &policy,
     )
@@ -267,11 +262,7 @@ pub fn partial_product(a: &Mixture, coords: &[usize], b: &Mixture) -> Result<Mix
 /// The inner product `∫ A(z) B(z) dz = Σ_ij w_i w_j N(μ_i; μ_j, Σ_i + Σ_j)`, per channel.
 pub fn inner_product(a: &Mixture, b: &Mixture) -> Result<Vec<f64>> {
     if a.dim() != b.dim() {
-        return Err(GiloError::Dimension(format!(
-            "inner product of a {}-d and a {}-d mixture",
-            a.dim(),
-            b.dim()
-        )));
+        return Err(GiloError::Dimension(format!("inner product of a {}-d and a {}-d mixture", a.dim(), b.dim())));
     }
     a.validate()?;
     b.validate()?;

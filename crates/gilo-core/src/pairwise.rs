@@ -16,6 +16,9 @@
 //! Only `T` is factored (Cholesky), so near-δ key blocks (conditioning, spectral diagonals) never
 //! need an inverse of their own. `docs/ARCHITECTURE.md` derives each operation from this form.
 
+// Index loops over compile-time dims mirror the formulas and unroll predictably.
+#![allow(clippy::needless_range_loop)]
+
 use crate::cull::{CullIndex, CullPolicy, CullStats, KeyBounds};
 use crate::error::{GiloError, Result};
 use crate::linalg::{self, MAX_DIM};
@@ -105,11 +108,11 @@ impl PairSide {
     }
 }
 
-/// The Cholesky factor of `T`, the whitened residual `u = L⁻¹ δ` and `ln N(δ; 0, T)` of a pair.
+/// The Cholesky factor of `T`, the whitened residual `u = L⁻¹ δ` and `N(δ; 0, T)` of a pair.
 struct PairMass<const DY: usize> {
     chol: [[f64; DY]; DY],
     whitened: [f64; DY],
-    log_mass: f64,
+    density: f64,
 }
 
 /// Factors `T = K_a + K_b` and evaluates `ln N(m_b; m_a, T)` (MATH.md §8, in log space).
@@ -132,12 +135,19 @@ fn pair_mass<const DY: usize>(a: &PairSide, i: usize, b: &PairSide, j: usize) ->
         whitened[k] = mb[k] - ma[k];
     }
     linalg::forward_solve_in_place(flat, DY, &mut whitened);
-    let log_mass = linalg::log_normal_from_whitened(flat, DY, &whitened);
-    Some(PairMass {
-        chol,
-        whitened,
-        log_mass,
-    })
+    // N = exp(−½(‖u‖² + d ln 2π)) / Π L_ii. The product stays in the normal range for any scale
+    // the design supports; outside it, fall back to the log-space form of MATH.md §8.
+    let mut diag = 1.0;
+    for k in 0..DY {
+        diag *= flat[k * DY + k];
+    }
+    let exponent = -0.5 * (linalg::norm_squared(&whitened) + DY as f64 * linalg::LN_2PI);
+    let density = if diag.is_normal() && diag < 1e280 {
+        exponent.exp() / diag
+    } else {
+        linalg::log_normal_from_whitened(flat, DY, &whitened).exp()
+    };
+    Some(PairMass { chol, whitened, density })
 }
 
 /// Writes the pair's output mean (`DO` values) and covariance (`DO×DO`) by the update in the
@@ -195,11 +205,19 @@ struct WorkItem {
     range: std::ops::Range<usize>,
 }
 
-/// Per-item output and the statistics it contributes.
+/// What one work item contributed: lobes kept (written at the start of its slices), pairs
+/// evaluated and the exact |mass| it dropped.
 struct ItemOut {
-    mixture: Mixture,
+    kept: usize,
     evaluated: u64,
     dropped_exact: Vec<f64>,
+}
+
+/// Mutable output slices of one work item: weights, means and covariances.
+struct ItemSlices<'a> {
+    weights: &'a mut [f64],
+    means: &'a mut [f64],
+    covs: &'a mut [f64],
 }
 
 /// Which left lobes to try for one right lobe.
@@ -217,9 +235,7 @@ pub(crate) struct StreamConfig {
 
 impl Default for StreamConfig {
     fn default() -> Self {
-        Self {
-            chunk_lobes: 1 << 20,
-        }
+        Self { chunk_lobes: 1 << 20 }
     }
 }
 
@@ -256,7 +272,6 @@ pub(crate) fn pairwise_stream(
     }
     let index = policy.is_active().then(|| CullIndex::build(left, policy));
     let mut stats = CullStats::new(channels, left.len as u64 * right.len as u64);
-    let mut buffer = template.clone();
     // Bound the memory of candidate lists: about 4M candidates per block of right lobes.
     let block = (4usize << 20).div_ceil(left.len.max(1)).clamp(1, 4096);
     let mut j0 = 0;
@@ -292,33 +307,57 @@ pub(crate) fn pairwise_stream(
         while start < items.len() {
             // Group items so one group yields at most `chunk_lobes` lobes.
             let mut end = start;
-            let mut pairs = 0;
-            while end < items.len() && (end == start || pairs + items[end].range.len() <= config.chunk_lobes) {
+            let mut pairs: usize = 0;
+            while end < items.len()
+                && (end == start || pairs.saturating_add(items[end].range.len()) <= config.chunk_lobes)
+            {
                 pairs += items[end].range.len();
                 end += 1;
             }
-            let outs: Vec<ItemOut> = items[start..end]
+            let group = &items[start..end];
+            let (c, d) = (channels, out_dim);
+            let (mut w, mut m, mut cv) = (vec![0.0; pairs * c], vec![0.0; pairs * d], vec![0.0; pairs * d * d]);
+            let mut slices = Vec::with_capacity(group.len());
+            let (mut rw, mut rm, mut rc) = (&mut w[..], &mut m[..], &mut cv[..]);
+            for item in group {
+                let n = item.range.len();
+                let (a, b) = std::mem::take(&mut rw).split_at_mut(n * c);
+                let (e, f) = std::mem::take(&mut rm).split_at_mut(n * d);
+                let (g, h) = std::mem::take(&mut rc).split_at_mut(n * d * d);
+                slices.push(ItemSlices { weights: a, means: e, covs: g });
+                (rw, rm, rc) = (b, f, h);
+            }
+            let outs: Vec<ItemOut> = group
                 .par_iter()
-                .map(|item| {
+                .zip(slices)
+                .map(|(item, out)| {
                     let cand: &[u32] = match &cands[item.slot].0 {
                         Candidates::All => &[],
                         Candidates::List(l) => l,
                     };
-                    run_item(left, right, item, cand, policy, template, out_dim, dy)
+                    run_item(left, right, item, cand, policy, out, out_dim, dy)
                 })
                 .collect::<Result<_>>()?;
-            for o in outs {
-                stats.add_item(o.evaluated, o.mixture.len() as u64, &o.dropped_exact);
-                buffer.extend_from(&o.mixture)?;
-                if buffer.len() >= config.chunk_lobes {
-                    sink(std::mem::replace(&mut buffer, template.clone()))?;
+            // Compact the kept lobes of each item to the front, in item order.
+            let (mut src, mut dst) = (0, 0);
+            for (item, o) in group.iter().zip(&outs) {
+                stats.add_item(o.evaluated, o.kept as u64, &o.dropped_exact);
+                if src != dst {
+                    w.copy_within(src * c..(src + o.kept) * c, dst * c);
+                    m.copy_within(src * d..(src + o.kept) * d, dst * d);
+                    cv.copy_within(src * d * d..(src + o.kept) * d * d, dst * d * d);
                 }
+                src += item.range.len();
+                dst += o.kept;
+            }
+            w.truncate(dst * c);
+            m.truncate(dst * d);
+            cv.truncate(dst * d * d);
+            if dst > 0 {
+                sink(template.with_storage(w, m, cv))?;
             }
             start = end;
         }
-    }
-    if !buffer.is_empty() {
-        sink(buffer)?;
     }
     Ok(stats)
 }
@@ -331,21 +370,21 @@ fn run_item(
     item: &WorkItem,
     cand: &[u32],
     policy: &CullPolicy,
-    template: &Mixture,
+    out: ItemSlices<'_>,
     out_dim: usize,
     dy: usize,
 ) -> Result<ItemOut> {
     macro_rules! with_dy {
         ($DO:literal) => {
             match dy {
-                1 => run_item_dims::<$DO, 1>(left, right, item, cand, policy, template),
-                2 => run_item_dims::<$DO, 2>(left, right, item, cand, policy, template),
-                3 => run_item_dims::<$DO, 3>(left, right, item, cand, policy, template),
-                4 => run_item_dims::<$DO, 4>(left, right, item, cand, policy, template),
-                5 => run_item_dims::<$DO, 5>(left, right, item, cand, policy, template),
-                6 => run_item_dims::<$DO, 6>(left, right, item, cand, policy, template),
-                7 => run_item_dims::<$DO, 7>(left, right, item, cand, policy, template),
-                8 => run_item_dims::<$DO, 8>(left, right, item, cand, policy, template),
+                1 => run_item_dims::<$DO, 1>(left, right, item, cand, policy, out),
+                2 => run_item_dims::<$DO, 2>(left, right, item, cand, policy, out),
+                3 => run_item_dims::<$DO, 3>(left, right, item, cand, policy, out),
+                4 => run_item_dims::<$DO, 4>(left, right, item, cand, policy, out),
+                5 => run_item_dims::<$DO, 5>(left, right, item, cand, policy, out),
+                6 => run_item_dims::<$DO, 6>(left, right, item, cand, policy, out),
+                7 => run_item_dims::<$DO, 7>(left, right, item, cand, policy, out),
+                8 => run_item_dims::<$DO, 8>(left, right, item, cand, policy, out),
                 _ => Err(GiloError::Dimension(format!("{dy} shared coordinates exceed {MAX_DIM}"))),
             }
         };
@@ -369,13 +408,14 @@ fn run_item_dims<const DO: usize, const DY: usize>(
     item: &WorkItem,
     cand: &[u32],
     policy: &CullPolicy,
-    template: &Mixture,
+    out: ItemSlices<'_>,
 ) -> Result<ItemOut> {
     let j = item.j;
-    let mut out = template.clone();
-    let mut dropped_exact = vec![0.0; template.channels()];
+    let channels = out.weights.len() / item.range.len().max(1);
+    let mut kept = 0;
+    let mut dropped_exact = vec![0.0; channels];
     let mut weight = [0.0; MAX_DIM];
-    let weight = &mut weight[..template.channels()];
+    let weight = &mut weight[..channels];
     let wr = right.weight(j);
     let sigma_box = policy.sigma_k.map(|k| (k, right.key_bounds(j)));
     let (mut mean, mut cov) = ([0.0; DO], [[0.0; DO]; DO]);
@@ -384,17 +424,14 @@ fn run_item_dims<const DO: usize, const DY: usize>(
         if let Some((k, rb)) = &sigma_box
             && !left.key_bounds(i).sigma_boxes_overlap(rb, *k)
         {
-            let m = pair_mass::<DY>(left, i, right, j).map_or(0.0, |p| p.log_mass.exp());
+            let m = pair_mass::<DY>(left, i, right, j).map_or(0.0, |p| p.density);
             add_weighted(&mut dropped_exact, left.weight(i), wr, m, true);
             continue;
         }
         let Some(pm) = pair_mass::<DY>(left, i, right, j) else {
-            return Err(GiloError::NotSpd {
-                index: i,
-                why: "sum of key covariances is not positive definite".into(),
-            });
+            return Err(GiloError::NotSpd { index: i, why: "sum of key covariances is not positive definite".into() });
         };
-        let density = pm.log_mass.exp();
+        let density = pm.density;
         weight.fill(0.0);
         add_weighted(weight, left.weight(i), wr, density, false);
         let peak = weight.iter().fold(0.0f64, |m, w| m.max(w.abs()));
@@ -403,13 +440,12 @@ fn run_item_dims<const DO: usize, const DY: usize>(
             continue;
         }
         pair_lobe::<DO, DY>(&pm, left, i, right, j, &mut mean, &mut cov);
-        out.push_unchecked(weight, &mean, cov.as_flattened());
+        out.weights[kept * channels..(kept + 1) * channels].copy_from_slice(weight);
+        out.means[kept * DO..(kept + 1) * DO].copy_from_slice(&mean);
+        out.covs[kept * DO * DO..(kept + 1) * DO * DO].copy_from_slice(cov.as_flattened());
+        kept += 1;
     }
-    Ok(ItemOut {
-        mixture: out,
-        evaluated: item.range.len() as u64,
-        dropped_exact,
-    })
+    Ok(ItemOut { kept, evaluated: item.range.len() as u64, dropped_exact })
 }
 
 /// `acc_c += (|)w_a,c · w_b,c · density(|)` with 1-channel broadcast.
@@ -437,7 +473,7 @@ pub(crate) fn pairwise_total_mass(left: &PairSide, right: &PairSide) -> Result<V
                             index: i,
                             why: "sum of covariances is not positive definite".into(),
                         })?;
-                        add_weighted(&mut acc, left.weight(i), right.weight(j), pm.log_mass.exp(), false);
+                        add_weighted(&mut acc, left.weight(i), right.weight(j), pm.density, false);
                     }
                     Ok(acc)
                 })

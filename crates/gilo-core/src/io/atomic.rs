@@ -29,11 +29,7 @@ impl AtomicFile {
         let name = target.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
         let temp = target.with_file_name(format!(".{name}{tag}.tmp-{}", std::process::id()));
         let file = File::create(&temp)?;
-        Ok(Self {
-            writer: Some(BufWriter::with_capacity(1 << 20, file)),
-            temp,
-            target: target.to_path_buf(),
-        })
+        Ok(Self { writer: Some(BufWriter::with_capacity(1 << 20, file)), temp, target: target.to_path_buf() })
     }
 
     /// Flushes the buffer and reopens the temporary file for reading (it stays uncommitted).

@@ -28,9 +28,7 @@ fn numbers(v: &Value, n: usize, what: &str) -> Result<Vec<f64>> {
     if arr.len() != n {
         return Err(bad(format!("{what} has {} entries, expected {n}", arr.len())));
     }
-    arr.iter()
-        .map(|x| x.as_f64().ok_or_else(|| bad(format!("{what} contains a non-number: {x}"))))
-        .collect()
+    arr.iter().map(|x| x.as_f64().ok_or_else(|| bad(format!("{what} contains a non-number: {x}")))).collect()
 }
 
 /// Parses a JSON mixture (shape checks only; the caller validates SPD).
@@ -41,15 +39,14 @@ pub(super) fn parse(bytes: &[u8]) -> Result<Mixture> {
     let channels = as_usize(obj.get("channels"), "channels")?.unwrap_or(1);
     let mut m = Mixture::new(dim, channels)?;
     m.set_out_dim(as_usize(obj.get("out_dim"), "out_dim")?)?;
-    let lobes = obj
-        .get("gaussians")
-        .and_then(Value::as_array)
-        .ok_or_else(|| bad("missing \"gaussians\" array"))?;
+    let lobes = obj.get("gaussians").and_then(Value::as_array).ok_or_else(|| bad("missing \"gaussians\" array"))?;
     let mut cov = Vec::with_capacity(dim * dim);
     for (i, g) in lobes.iter().enumerate() {
         let field = |k: &str| g.get(k).ok_or_else(|| bad(format!("gaussian {i}: missing \"{k}\"")));
         let weight = match field("weight")? {
-            Value::Number(n) if channels == 1 => vec![n.as_f64().ok_or_else(|| bad(format!("gaussian {i}: bad weight")))?],
+            Value::Number(n) if channels == 1 => {
+                vec![n.as_f64().ok_or_else(|| bad(format!("gaussian {i}: bad weight")))?]
+            }
             w @ Value::Array(_) => numbers(w, channels, &format!("gaussian {i}: weight"))?,
             w => return Err(bad(format!("gaussian {i}: weight must be {channels} number(s), found {w}"))),
         };
@@ -98,12 +95,7 @@ impl JsonWriter {
             write!(file, "\"out_dim\": {k}, ")?;
         }
         write!(file, "\"channels\": {channels},\n \"gaussians\": [")?;
-        Ok(Self {
-            file,
-            dim,
-            channels,
-            first: true,
-        })
+        Ok(Self { file, dim, channels, first: true })
     }
 
     pub(super) fn push(&mut self, chunk: &Mixture) -> Result<()> {

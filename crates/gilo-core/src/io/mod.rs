@@ -28,10 +28,8 @@ impl Format {
         match path.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase).as_deref() {
             Some("json") => Ok(Format::Json),
             Some("safetensors") => Ok(Format::Safetensors),
-            _ => Err(GiloError::InvalidArgument(
-                "unknown mixture file extension (use .json or .safetensors)".into(),
-            )
-            .in_file(path)),
+            _ => Err(GiloError::InvalidArgument("unknown mixture file extension (use .json or .safetensors)".into())
+                .in_file(path)),
         }
     }
 }
@@ -80,10 +78,7 @@ impl MixtureWriter {
                 safetensors::SafetensorsWriter::create(path, dim, out_dim, channels).map_err(located)?,
             ),
         };
-        Ok(Self {
-            inner,
-            path: path.to_path_buf(),
-        })
+        Ok(Self { inner, path: path.to_path_buf() })
     }
 
     /// Appends every lobe of `chunk` (which must have the writer's shape and finite values).

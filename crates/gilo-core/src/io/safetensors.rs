@@ -48,7 +48,9 @@ pub(super) fn parse(bytes: &[u8]) -> Result<Mixture> {
             return Err(bad(format!("tensor \"{name}\" has shape {shape:?}, expected [n, {tail:?}]")));
         }
         n = Some(rows);
-        data.push(t.data().chunks_exact(8).map(|b| f64::from_le_bytes(b.try_into().unwrap_or([0; 8]))).collect::<Vec<_>>());
+        data.push(
+            t.data().chunks_exact(8).map(|b| f64::from_le_bytes(b.try_into().unwrap_or([0; 8]))).collect::<Vec<_>>(),
+        );
     }
     let n = n.unwrap_or(0);
     let (c, d) = (channels, dim);
@@ -74,14 +76,7 @@ impl SafetensorsWriter {
             .iter()
             .map(|t| AtomicFile::create_tagged(path, &format!(".{t}")))
             .collect::<std::io::Result<Vec<_>>>()?;
-        Ok(Self {
-            target: path.to_path_buf(),
-            parts,
-            dim,
-            out_dim,
-            channels,
-            len: 0,
-        })
+        Ok(Self { target: path.to_path_buf(), parts, dim, out_dim, channels, len: 0 })
     }
 
     pub(super) fn push(&mut self, chunk: &Mixture) -> Result<()> {
@@ -102,7 +97,10 @@ impl SafetensorsWriter {
         let mut offset = 0usize;
         for (name, shape) in TENSORS.iter().zip(&shapes) {
             let bytes = 8 * shape.iter().product::<usize>();
-            header.insert((*name).into(), json!({"dtype": "F64", "shape": shape, "data_offsets": [offset, offset + bytes]}));
+            header.insert(
+                (*name).into(),
+                json!({"dtype": "F64", "shape": shape, "data_offsets": [offset, offset + bytes]}),
+            );
             offset += bytes;
         }
         let mut m = Map::new();

@@ -1,0 +1,42 @@
+//! Shared argument parsing and file helpers for the subcommands.
+
+use gilo_core::io::{AtomicFile, read_mixture};
+use gilo_core::{GiloError, Mixture};
+use std::io::Write;
+use std::path::Path;
+
+/// Parses a comma-separated list, naming `what` in the error.
+pub fn parse_list<T: std::str::FromStr>(text: &str, what: &str) -> Result<Vec<T>, GiloError> {
+    text.split(',')
+        .map(|s| {
+            s.trim()
+                .parse::<T>()
+                .map_err(|_| GiloError::InvalidArgument(format!("{what}: cannot parse \"{s}\" in \"{text}\"")))
+        })
+        .collect()
+}
+
+/// Reads a mixture file; errors name the file.
+pub fn load(path: &Path) -> Result<Mixture, GiloError> {
+    read_mixture(path)
+}
+
+/// Reads a JSON file into a value; errors name the file.
+pub fn load_json(path: &Path) -> Result<serde_json::Value, GiloError> {
+    let bytes = std::fs::read(path).map_err(|e| GiloError::Io(e).in_file(path))?;
+    serde_json::from_slice(&bytes).map_err(|e| GiloError::Format(format!("invalid JSON: {e}")).in_file(path))
+}
+
+/// Writes a JSON value atomically.
+pub fn write_json(path: &Path, value: &serde_json::Value) -> Result<(), GiloError> {
+    let located = |e: std::io::Error| GiloError::Io(e).in_file(path);
+    let mut f = AtomicFile::create(path).map_err(located)?;
+    serde_json::to_writer_pretty(&mut f, value).map_err(|e| located(e.into()))?;
+    f.write_all(b"\n").map_err(located)?;
+    f.commit().map_err(located)
+}
+
+/// The file name of a path, for provenance records.
+pub fn name(path: &Path) -> String {
+    path.display().to_string()
+}

@@ -1,0 +1,63 @@
+//! `gilo`: the command-line front end over the gilo crates. Each subcommand is a thin layer:
+//! parse arguments, read files (errors name the file), call the library, write atomically.
+//! Any error prints `gilo: <file>: <problem>` on stderr and exits with code 2.
+
+mod args;
+mod bench_core;
+mod demo;
+mod mix;
+
+use clap::{Parser, Subcommand};
+use gilo_core::GiloError;
+use std::process::ExitCode;
+
+/// Gaussian integral linear operators: precomputed operators as N-d Gaussian mixtures.
+#[derive(Parser)]
+#[command(name = "gilo", version, about)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Closed-form mixture algebra: eval, apply, compose, condition, marginal, integrate, info.
+    #[command(subcommand)]
+    Mix(mix::MixCommand),
+    /// Measured speed summaries (ratios within one run).
+    #[command(subcommand)]
+    Bench(BenchCommand),
+    /// Runs the main pipeline on the embedded default data.
+    Demo(demo::DemoArgs),
+}
+
+#[derive(Subcommand)]
+enum BenchCommand {
+    /// Pairs per second of apply against the plain O(I·J) loop.
+    Core(bench_core::BenchCoreArgs),
+}
+
+fn run(cli: Cli) -> Result<(), GiloError> {
+    match cli.command {
+        Command::Mix(cmd) => mix::run(cmd),
+        Command::Bench(BenchCommand::Core(a)) => bench_core::run(a),
+        Command::Demo(a) => demo::run(a),
+    }
+}
+
+fn main() -> ExitCode {
+    tracing_subscriber::fmt()
+        .with_writer(std::io::stderr)
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_env("GILO_LOG")
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
+        )
+        .init();
+    match run(Cli::parse()) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("gilo: {e}");
+            ExitCode::from(2)
+        }
+    }
+}

@@ -1,0 +1,86 @@
+//! Seeded synthetic mixtures for benches, demos and tests: every random choice takes a seed.
+
+use crate::error::Result;
+use crate::mixture::Mixture;
+
+/// SplitMix64, a small deterministic generator (Steele, Lea & Flood 2014).
+#[derive(Debug, Clone)]
+pub struct Rng(u64);
+
+impl Rng {
+    /// A generator seeded with `seed`.
+    pub fn new(seed: u64) -> Self {
+        Self(seed)
+    }
+
+    /// The next 64 random bits.
+    pub fn next_u64(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    }
+
+    /// Uniform in `[lo, hi)`.
+    pub fn uniform(&mut self, lo: f64, hi: f64) -> f64 {
+        lo + (hi - lo) * (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
+    }
+}
+
+/// A kernel with `n` lobes over `nx` output and `ny` input coordinates whose input means spread
+/// over `[0, extent]^ny` and output means over `[-1, 1]^nx`, with diagonal-dominant covariances
+/// of standard deviation about `sigma`: the shape of a fitted transport or Poisson kernel.
+pub fn spread_kernel(rng: &mut Rng, n: usize, nx: usize, ny: usize, extent: f64, sigma: f64) -> Result<Mixture> {
+    let d = nx + ny;
+    let mut k = Mixture::new_kernel(d, nx, 1)?;
+    let mut mean = vec![0.0; d];
+    let mut cov = vec![0.0; d * d];
+    for _ in 0..n {
+        for (a, m) in mean.iter_mut().enumerate() {
+            *m = if a < nx { rng.uniform(-1.0, 1.0) } else { rng.uniform(0.0, extent) };
+        }
+        cov.fill(0.0);
+        for a in 0..d {
+            cov[a * d + a] = (sigma * rng.uniform(0.5, 1.5)).powi(2);
+        }
+        // Couple the first output axis to the first input axis, as transport kernels do.
+        let c = 0.5 * (cov[0] * cov[nx * d + nx]).sqrt() * rng.uniform(-1.0, 1.0);
+        cov[nx] = c;
+        cov[nx * d] = c;
+        k.push(&[rng.uniform(-0.2, 1.0)], &mean, &cov)?;
+    }
+    Ok(k)
+}
+
+/// An input mixture of `n` isotropic lobes over `[0, extent]^dim` with standard deviation
+/// about `sigma`.
+pub fn spread_input(rng: &mut Rng, n: usize, dim: usize, extent: f64, sigma: f64) -> Result<Mixture> {
+    let mut g = Mixture::new(dim, 1)?;
+    let mut cov = vec![0.0; dim * dim];
+    for _ in 0..n {
+        let mean: Vec<f64> = (0..dim).map(|_| rng.uniform(0.0, extent)).collect();
+        let s = (sigma * rng.uniform(0.5, 1.5)).powi(2);
+        for a in 0..dim {
+            cov[a * dim + a] = s;
+        }
+        g.push(&[rng.uniform(0.1, 1.0)], &mean, &cov)?;
+    }
+    Ok(g)
+}
+
+/// The apply benchmark problem used by `gilo bench core` and `benches/core_apply.rs`:
+/// `n_kernel` kernel lobes over `(nx, ny)` and `n_input` input lobes, spread so that a typical
+/// input lobe overlaps a few percent of the kernel.
+pub fn apply_bench_case(
+    nx: usize,
+    ny: usize,
+    n_kernel: usize,
+    n_input: usize,
+    seed: u64,
+) -> Result<(Mixture, Mixture)> {
+    let mut rng = Rng::new(seed);
+    let kernel = spread_kernel(&mut rng, n_kernel, nx, ny, 10.0, 0.1)?;
+    let input = spread_input(&mut rng, n_input, ny, 10.0, 0.1)?;
+    Ok((kernel, input))
+}
