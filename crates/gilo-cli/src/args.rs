@@ -40,3 +40,11 @@ pub fn write_json(path: &Path, value: &serde_json::Value) -> Result<(), GiloErro
 pub fn name(path: &Path) -> String {
     path.display().to_string()
 }
+
+/// The process's peak resident memory in MiB (Linux `VmHWM`), or `None` where unavailable.
+pub fn peak_rss_mib() -> Option<f64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let kib: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kib / 1024.0)
+}

@@ -48,6 +48,7 @@ fn run(cli: Cli) -> Result<(), GiloError> {
 fn main() -> ExitCode {
     tracing_subscriber::fmt()
         .with_writer(std::io::stderr)
+        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
         .with_env_filter(
             tracing_subscriber::EnvFilter::try_from_env("GILO_LOG")
                 .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),

@@ -117,6 +117,7 @@ fn stream_to_file(
     meta.insert("cull".into(), stats.to_json(policy));
     writer.finish(&meta)?;
     tracing::info!(
+        peak_rss_mib = crate::args::peak_rss_mib(),
         pairs_total = stats.pairs_total,
         pairs_evaluated = stats.pairs_evaluated,
         pairs_kept = stats.pairs_kept,

@@ -114,3 +114,31 @@ fn demo_runs_on_embedded_data() {
     assert!(summary["composed_vs_sequential_max_abs_diff"].as_f64().unwrap() < 1e-10);
     assert!(d.join("summary.json").exists() && d.join("k12.safetensors").exists());
 }
+
+#[test]
+fn ten_million_output_lobes_stream_in_bounded_memory() {
+    let d = dir("big");
+    let (kernel, input) = gilo_core::synthetic::apply_bench_case(2, 1, 10_000, 1_000, 5).unwrap();
+    let (k, g) = (d.join("k.safetensors"), d.join("g.json"));
+    gilo_core::io::write_mixture(&k, &kernel).unwrap();
+    gilo_core::io::write_mixture(&g, &input).unwrap();
+    let out = d.join("u.safetensors");
+    let o = Command::new(env!("CARGO_BIN_EXE_gilo"))
+        .args(["mix", "apply", &k.display().to_string(), &g.display().to_string(), "-o", &out.display().to_string()])
+        .env("GILO_LOG", "info")
+        .output()
+        .unwrap();
+    let log = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{log}");
+    let bytes = std::fs::metadata(&out).unwrap().len();
+    assert!(bytes > 10_000_000 * 56, "10^7 lobes of a 2-d mixture: {bytes} bytes");
+    let peak: f64 = log
+        .split("peak_rss_mib=")
+        .nth(1)
+        .and_then(|s| s.split_whitespace().next())
+        .and_then(|s| s.parse().ok())
+        .expect("peak RSS logged");
+    let output_mib = bytes as f64 / (1024.0 * 1024.0);
+    assert!(peak < 0.5 * output_mib, "peak {peak:.0} MiB for a {output_mib:.0} MiB output");
+    let _ = std::fs::remove_dir_all(&d);
+}
