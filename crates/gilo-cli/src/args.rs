@@ -48,3 +48,14 @@ pub fn peak_rss_mib() -> Option<f64> {
     let kib: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
     Some(kib / 1024.0)
 }
+
+/// Parses `WxH` (both ≥ 1).
+pub fn parse_size(text: &str) -> Result<(u32, u32), GiloError> {
+    let bad = || GiloError::InvalidArgument(format!("size \"{text}\" must look like 256x128"));
+    let (w, h) = text.split_once(['x', 'X']).ok_or_else(bad)?;
+    let (w, h): (u32, u32) = (w.trim().parse().map_err(|_| bad())?, h.trim().parse().map_err(|_| bad())?);
+    if w == 0 || h == 0 {
+        return Err(bad());
+    }
+    Ok((w, h))
+}

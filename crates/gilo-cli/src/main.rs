@@ -4,8 +4,12 @@
 
 mod args;
 mod bench_core;
+mod bench_fit;
+mod bench_raster;
 mod demo;
+mod fit;
 mod mix;
+mod render;
 
 use clap::{Parser, Subcommand};
 use gilo_core::GiloError;
@@ -24,6 +28,9 @@ enum Command {
     /// Closed-form mixture algebra: eval, apply, compose, condition, marginal, integrate, info.
     #[command(subcommand)]
     Mix(mix::MixCommand),
+    /// Fits mixtures to images and slice stacks.
+    #[command(subcommand)]
+    Fit(fit::FitCommand),
     /// Measured speed summaries (ratios within one run).
     #[command(subcommand)]
     Bench(BenchCommand),
@@ -35,12 +42,19 @@ enum Command {
 enum BenchCommand {
     /// Pairs per second of apply against the plain O(I·J) loop.
     Core(bench_core::BenchCoreArgs),
+    /// The fit quality table: envmaps at 25/100/400 lobes against the equal-float baseline.
+    Fit(bench_fit::BenchFitArgs),
+    /// Lobes/s and Gaussian-pixel evaluations/s of the rasteriser: CPU, naive loop, GPU.
+    Raster(bench_raster::BenchRasterArgs),
 }
 
 fn run(cli: Cli) -> Result<(), GiloError> {
     match cli.command {
         Command::Mix(cmd) => mix::run(cmd),
+        Command::Fit(cmd) => fit::run(cmd),
         Command::Bench(BenchCommand::Core(a)) => bench_core::run(a),
+        Command::Bench(BenchCommand::Fit(a)) => bench_fit::run(a),
+        Command::Bench(BenchCommand::Raster(a)) => bench_raster::run(a),
         Command::Demo(a) => demo::run(a),
     }
 }

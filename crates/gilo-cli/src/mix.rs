@@ -72,6 +72,8 @@ pub enum MixCommand {
         /// Second mixture, same dim.
         b: PathBuf,
     },
+    /// Splats a 2D mixture into an EXR or PNG image (gilo-raster).
+    Render(crate::render::RenderArgs),
     /// Prints a summary of a mixture file.
     Info {
         /// Mixture file.
@@ -131,6 +133,7 @@ fn stream_to_file(
 /// Runs one `gilo mix` subcommand.
 pub fn run(cmd: MixCommand) -> Result<(), GiloError> {
     match cmd {
+        MixCommand::Render(a) => crate::render::run(a)?,
         MixCommand::Eval { mix, points } => {
             let m = load(&mix)?;
             let pts = load_json(&points)?;

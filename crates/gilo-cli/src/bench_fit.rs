@@ -1,0 +1,72 @@
+//! `gilo bench fit`: the quality table of issue 4. Each environment map is fitted at 256×128 with
+//! 25, 100 and 400 lobes and compared with the equal-float baseline (box-downsample, bilinear
+//! upsample): PSNR of ln(1+x) and relative L2 of linear radiance, plus time and the sun check.
+
+use clap::Args;
+use gilo_core::GiloError;
+use gilo_fit::fit::FitConfig;
+use gilo_fit::quality::{box_downsample, compare_with_baseline};
+use gilo_fit::tone::Tone;
+use gilo_raster::image::Image;
+use serde_json::json;
+use std::path::PathBuf;
+
+/// Options of `gilo bench fit`.
+#[derive(Args)]
+pub struct BenchFitArgs {
+    /// Environment maps (EXR); default: the four in ../shared/data/envmaps.
+    maps: Vec<PathBuf>,
+    /// Lobe budgets.
+    #[arg(long, value_delimiter = ',', default_value = "25,100,400")]
+    lobes: Vec<usize>,
+    /// Iterations per fit.
+    #[arg(long, default_value_t = 1500)]
+    iters: usize,
+    /// Fit size.
+    #[arg(long, default_value = "256x128")]
+    size: String,
+    /// Also write the table as JSON here.
+    #[arg(long)]
+    json: Option<PathBuf>,
+}
+
+/// Runs the quality table.
+pub fn run(a: BenchFitArgs) -> Result<(), GiloError> {
+    let maps = if a.maps.is_empty() {
+        ["city", "courtyard", "forest", "studio"].iter().map(|n| PathBuf::from(format!("../shared/data/envmaps/{n}.exr"))).collect()
+    } else {
+        a.maps.clone()
+    };
+    let (w, h) = crate::args::parse_size(&a.size)?;
+    let config = FitConfig { iterations: a.iters, tone: Tone::Log1p, ..Default::default() };
+    println!(
+        "{:<12} {:>6} {:>7} | {:>9} {:>8} | {:>7} {:>9} {:>8} | {:>7} {:>9}",
+        "map", "lobes", "floats", "PSNR fit", "relL2", "grid", "PSNR base", "relL2", "time s", "sun lobe"
+    );
+    let mut rows = Vec::new();
+    for map in &maps {
+        let img = Image::read(map)?;
+        let img = box_downsample(&img, w, h).map_err(|e| e.in_file(map))?;
+        let name = map.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+        for &n in &a.lobes {
+            let r = compare_with_baseline(&img, n, &config, gilo_raster::render::Backend::Cpu)?;
+            println!(
+                "{name:<12} {:>6} {:>7} | {:>9.2} {:>8.4} | {:>7} {:>9.2} {:>8.4} | {:>7.1} {:>9}",
+                r.lobes,
+                r.floats,
+                r.fit_psnr_log1p,
+                r.fit_rel_l2,
+                format!("{}x{}", r.baseline_grid.0, r.baseline_grid.1),
+                r.baseline_psnr_log1p,
+                r.baseline_rel_l2,
+                r.seconds,
+                r.sun_lobe_distance_px.map_or("none".into(), |d| format!("{d:.1} px"))
+            );
+            rows.push(json!({"map": name, "row": r}));
+        }
+    }
+    if let Some(p) = a.json {
+        crate::args::write_json(&p, &json!({"bench": "fit quality", "size": a.size, "iterations": a.iters, "rows": rows}))?;
+    }
+    Ok(())
+}

@@ -1,0 +1,279 @@
+//! `gilo fit image|volume`: fit a 2D mixture to an image, or a 3D mixture to a stack of slices
+//! through conditioning at z, with checkpoints, `--resume`, Ctrl-C, a progress bar and a report.
+
+use clap::{Args, Subcommand};
+use gilo_core::io::write_mixture;
+use gilo_core::{GiloError, Mixture};
+use gilo_fit::fit::{Budget, FitConfig, Fitter, Outcome, checkpoint_path};
+use gilo_fit::report::{self, svg_plot};
+use gilo_fit::slicer::{ImageSlicer, Slicer, VolumeSlicer};
+use gilo_fit::tone::Tone;
+use gilo_raster::image::Image;
+use gilo_raster::render::Backend;
+use indicatif::{ProgressBar, ProgressStyle};
+use serde_json::json;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+
+/// The `gilo fit` subcommands.
+#[derive(Subcommand)]
+pub enum FitCommand {
+    /// Fits a 2D mixture over [0,1]² to an image (EXR or PNG); channels follow the image.
+    Image(FitImageArgs),
+    /// Fits a 3D mixture to a stack of 2D slices (z = (k + ½)/K), through conditioning at z.
+    Volume(FitVolumeArgs),
+}
+
+/// Options shared by both fits.
+#[derive(Args)]
+pub struct FitOptions {
+    /// Fixed lobe budget.
+    #[arg(long, conflicts_with = "target_psnr", required_unless_present = "target_psnr")]
+    gaussians: Option<usize>,
+    /// Grow the model until this PSNR (dB, of the tone-mapped values) is reached.
+    #[arg(long)]
+    target_psnr: Option<f64>,
+    /// Lobe cap for --target-psnr.
+    #[arg(long, default_value_t = 2000)]
+    max_gaussians: usize,
+    /// Iteration cap.
+    #[arg(long, default_value_t = 1500)]
+    iters: usize,
+    /// Seed of every random choice.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// auto | gpu | cpu.
+    #[arg(long, default_value = "cpu")]
+    backend: String,
+    /// Loss tone curve: auto (log1p for EXR, linear otherwise), linear or log1p.
+    #[arg(long, default_value = "auto")]
+    tone: String,
+    /// Output mixture (.json or .safetensors).
+    #[arg(short, long)]
+    output: PathBuf,
+    /// Also write a preview render here (PNG or EXR).
+    #[arg(long)]
+    preview: Option<PathBuf>,
+    /// Resume from the checkpoint beside the output.
+    #[arg(long)]
+    resume: bool,
+    /// Checkpoint every this many iterations.
+    #[arg(long, default_value_t = 200)]
+    checkpoint_every: usize,
+    /// Mean learning rate (domain units).
+    #[arg(long, default_value_t = FitConfig::default().lr_mean)]
+    lr_mean: f64,
+    /// Cholesky learning rate (log-diagonal, normalised off-diagonal).
+    #[arg(long, default_value_t = FitConfig::default().lr_cholesky)]
+    lr_cholesky: f64,
+    /// Weight learning rate, relative to the median initial |weight|.
+    #[arg(long, default_value_t = FitConfig::default().lr_weight)]
+    lr_weight: f64,
+    /// Folder for report.json, report.html and images (default: OUTPUT's folder).
+    #[arg(long)]
+    report: Option<PathBuf>,
+}
+
+/// `gilo fit image` arguments.
+#[derive(Args)]
+pub struct FitImageArgs {
+    /// Input image (.exr or .png).
+    input: PathBuf,
+    /// Box-downsample the input to WxH first (integer factors), e.g. 256x128.
+    #[arg(long)]
+    size: Option<String>,
+    #[command(flatten)]
+    options: FitOptions,
+}
+
+/// `gilo fit volume` arguments.
+#[derive(Args)]
+pub struct FitVolumeArgs {
+    /// Slice images in z order, or one folder whose images are taken in name order.
+    #[arg(required = true)]
+    slices: Vec<PathBuf>,
+    #[command(flatten)]
+    options: FitOptions,
+}
+
+fn is_exr(p: &Path) -> bool {
+    p.extension().and_then(|e| e.to_str()).is_some_and(|e| e.eq_ignore_ascii_case("exr"))
+}
+
+fn read_image(p: &Path) -> Result<Image, GiloError> {
+    let img = Image::read(p)?;
+    if img.data.iter().any(|v| !v.is_finite()) {
+        return Err(GiloError::NonFinite("the image has NaN or infinite pixels".into()).in_file(p));
+    }
+    Ok(img)
+}
+
+fn config(o: &FitOptions, hdr: bool) -> Result<(FitConfig, Backend), GiloError> {
+    let budget = match (o.gaussians, o.target_psnr) {
+        (Some(n), _) => Budget::Lobes(n),
+        (None, Some(db)) => Budget::TargetPsnr { psnr_db: db, max_lobes: o.max_gaussians },
+        (None, None) => return Err(GiloError::InvalidArgument("give --gaussians N or --target-psnr DB".into())),
+    };
+    let tone = match o.tone.as_str() {
+        "auto" if hdr => Tone::Log1p,
+        "auto" | "linear" => Tone::Linear,
+        "log1p" => Tone::Log1p,
+        t => return Err(GiloError::InvalidArgument(format!("unknown tone '{t}' (auto, linear, log1p)"))),
+    };
+    let cfg = FitConfig {
+        budget,
+        iterations: o.iters,
+        seed: o.seed,
+        tone,
+        checkpoint_every: o.checkpoint_every,
+        lr_mean: o.lr_mean,
+        lr_cholesky: o.lr_cholesky,
+        lr_weight: o.lr_weight,
+        ..Default::default()
+    };
+    Ok((cfg, o.backend.parse()?))
+}
+
+/// Runs one `gilo fit` subcommand.
+pub fn run(cmd: FitCommand) -> Result<(), GiloError> {
+    match cmd {
+        FitCommand::Image(a) => {
+            let mut img = read_image(&a.input)?;
+            if let Some(size) = &a.size {
+                let (w, h) = crate::args::parse_size(size)?;
+                img = gilo_fit::quality::box_downsample(&img, w, h).map_err(|e| e.in_file(&a.input))?;
+            }
+            let slicer = ImageSlicer::new(img).map_err(|e| e.in_file(&a.input))?;
+            fit(&slicer, &a.options, is_exr(&a.input), &a.input.display().to_string())
+        }
+        FitCommand::Volume(a) => {
+            let paths = slice_paths(&a.slices)?;
+            let images = paths.iter().map(|p| read_image(p)).collect::<Result<Vec<_>, _>>()?;
+            let slicer = VolumeSlicer::new(images, None)?;
+            fit(&slicer, &a.options, paths.iter().all(|p| is_exr(p)), &format!("{} slices", paths.len()))
+        }
+    }
+}
+
+fn slice_paths(args: &[PathBuf]) -> Result<Vec<PathBuf>, GiloError> {
+    if let [dir] = args
+        && dir.is_dir()
+    {
+        let mut v: Vec<PathBuf> = std::fs::read_dir(dir)
+            .map_err(|e| GiloError::Io(e).in_file(dir))?
+            .filter_map(|e| e.ok().map(|e| e.path()))
+            .filter(|p| p.extension().and_then(|e| e.to_str()).is_some_and(|e| ["exr", "png"].contains(&e.to_ascii_lowercase().as_str())))
+            .collect();
+        v.sort();
+        if v.is_empty() {
+            return Err(GiloError::InvalidArgument("no .exr or .png slices in the folder".into()).in_file(dir));
+        }
+        return Ok(v);
+    }
+    Ok(args.to_vec())
+}
+
+fn fit(slicer: &dyn Slicer, o: &FitOptions, hdr: bool, source: &str) -> Result<(), GiloError> {
+    gilo_core::io::Format::from_path(&o.output)?;
+    let (cfg, backend) = config(o, hdr)?;
+    let ckpt = checkpoint_path(&o.output);
+    let mut fitter = if o.resume {
+        Fitter::resume(slicer, &cfg, &ckpt, backend)?
+    } else {
+        Fitter::new(slicer, cfg.clone(), backend)?
+    };
+    let stop = Arc::new(AtomicBool::new(false));
+    let flag = stop.clone();
+    if let Err(e) = ctrlc::set_handler(move || flag.store(true, Ordering::SeqCst)) {
+        tracing::warn!("Ctrl-C handler unavailable: {e}");
+    }
+    let bar = ProgressBar::new(cfg.iterations as u64);
+    bar.set_style(
+        ProgressStyle::with_template("{bar:30} {pos}/{len} [{elapsed_precise}<{eta_precise}] {msg}")
+            .unwrap_or_else(|_| ProgressStyle::default_bar()),
+    );
+    bar.set_position(fitter.state().iteration as u64);
+    let start = std::time::Instant::now();
+    let outcome = fitter.run(Some(&ckpt), &stop, &mut |p| {
+        bar.set_position(p.iteration as u64);
+        bar.set_message(format!(
+            "loss {:.4e}  PSNR {}  lobes {}",
+            p.loss,
+            p.psnr.map_or("-".into(), |v| format!("{v:.2} dB")),
+            p.lobes
+        ));
+    })?;
+    bar.finish_and_clear();
+    if outcome == Outcome::Interrupted {
+        eprintln!("gilo: interrupted; checkpoint written to {} (continue with --resume)", ckpt.display());
+        std::process::exit(130);
+    }
+    let seconds = start.elapsed().as_secs_f64();
+    let mut m: Mixture = fitter.mixture()?;
+    let psnr = fitter.psnr()?;
+    let state = fitter.state();
+    m.meta.insert(
+        "provenance".into(),
+        json!({"tool": format!("gilo {}", env!("CARGO_PKG_VERSION")), "operation": "fit", "source": source,
+               "seed": cfg.seed, "iterations": state.iteration, "psnr_db": psnr, "tone": format!("{:?}", cfg.tone),
+               "domain": [0.0, 0.0, 1.0, 1.0]}),
+    );
+    write_mixture(&o.output, &m)?;
+    if let Some(p) = &o.preview {
+        fitter.render_slice(0)?.write(p)?;
+    }
+    write_report(&fitter, o, psnr, seconds)?;
+    let _ = std::fs::remove_file(&ckpt);
+    println!("{}", json!({"lobes": m.len(), "psnr_db": psnr, "iterations": state.iteration, "seconds": seconds}));
+    Ok(())
+}
+
+fn write_report(fitter: &Fitter, o: &FitOptions, psnr: f64, seconds: f64) -> Result<(), GiloError> {
+    let dir = o.report.clone().unwrap_or_else(|| o.output.parent().map(Path::to_path_buf).unwrap_or_default());
+    let dir = if dir.as_os_str().is_empty() { PathBuf::from(".") } else { dir };
+    std::fs::create_dir_all(&dir).map_err(|e| GiloError::Io(e).in_file(&dir))?;
+    let fitted = fitter.render_slice(0)?;
+    let reference = fitter.slice_reference(0)?;
+    let error = Image::from_data(
+        fitted.width,
+        fitted.height,
+        1,
+        fitted
+            .data
+            .chunks_exact(fitted.channels)
+            .zip(reference.data.chunks_exact(reference.channels))
+            .map(|(a, b)| a.iter().zip(b).map(|(x, y)| (x - y).abs()).sum::<f32>() / a.len() as f32)
+            .collect(),
+    )?;
+    fitted.write(&dir.join("fitted.png"))?;
+    reference.write(&dir.join("reference.png"))?;
+    error.write(&dir.join("error.png"))?;
+    let h = &fitter.state().history;
+    let loss: Vec<(f64, f64)> = h.iter().map(|p| (p.iteration as f64, p.loss)).collect();
+    let psnr_curve: Vec<(f64, f64)> = h.iter().filter_map(|p| p.psnr.map(|v| (p.iteration as f64, v))).collect();
+    let lobes_psnr: Vec<(f64, f64)> = h.iter().filter_map(|p| p.psnr.map(|v| (p.lobes as f64, v))).collect();
+    let figures = [
+        svg_plot("Training loss", "iteration", "L1 + λ D-SSIM", &[("loss", loss)], true),
+        svg_plot("PSNR", "iteration", "dB", &[("PSNR", psnr_curve)], false),
+        svg_plot("Error against model size", "lobes", "PSNR (dB)", &[("fit", lobes_psnr)], false),
+    ];
+    let rows = vec![
+        ("lobes".to_string(), fitter.state().params.len().to_string()),
+        ("PSNR (tone-mapped, dB)".into(), format!("{psnr:.3}")),
+        ("iterations".into(), fitter.state().iteration.to_string()),
+        ("time (s)".into(), format!("{seconds:.2}")),
+    ];
+    report::write_html(
+        &dir.join("report.html"),
+        "gilo fit",
+        &figures,
+        &[("fitted (slice 0)", "fitted.png"), ("reference (slice 0)", "reference.png"), ("|error| (slice 0)", "error.png")],
+        &rows,
+    )?;
+    report::write_json(
+        &dir.join("report.json"),
+        &json!({"lobes": fitter.state().params.len(), "psnr_db": psnr, "seconds": seconds,
+                "iterations": fitter.state().iteration, "config": fitter.state().config, "history": h}),
+    )
+}

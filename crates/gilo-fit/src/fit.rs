@@ -1,0 +1,468 @@
+//! The fitting loop: slice the N-d mixture at a reference slice, splat it, compare it with the
+//! reference, and back-propagate by hand through the loss, the rasteriser, the slice and the
+//! parameterisation; then step Adam. Densify, prune and stop at a target.
+//!
+//! Determinism: every random choice draws from one seeded generator whose state is checkpointed
+//! with the parameters and the optimiser, and the CPU rasteriser gives the same bits every run,
+//! so an interrupted fit resumed from its checkpoint ends bit-identical to an uninterrupted one.
+
+use crate::adam::{Adam, AdamConfig, ParamGroup, Schedule};
+use crate::density;
+use crate::init::initial_mixture;
+use crate::loss::{ImageShape, LossKind, Mask, loss};
+use crate::params::{Group, MixtureGrad, Params};
+use crate::report::HistoryPoint;
+use crate::slice::{slice_backward, slice_forward};
+use crate::slicer::{Slice, Slicer};
+use crate::tone::Tone;
+use gilo_core::io::AtomicFile;
+use gilo_core::synthetic::Rng;
+use gilo_core::{GiloError, Mixture, Result};
+use gilo_raster::image::Image;
+use gilo_raster::render::{Backend, RenderOptions, render_backward, render_mixture};
+use serde::{Deserialize, Serialize};
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+
+/// How the model size is chosen.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub enum Budget {
+    /// Exactly this many lobes (pruned lobes are replaced by splits).
+    Lobes(usize),
+    /// Grow from a few lobes by splitting until the PSNR over all slices reaches `psnr_db`, or
+    /// `max_lobes` is reached.
+    TargetPsnr {
+        /// Target PSNR in dB (of the tone-mapped values).
+        psnr_db: f64,
+        /// Lobe cap.
+        max_lobes: usize,
+    },
+}
+
+/// Everything that determines a fit (stored in checkpoints; a resume must match it).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FitConfig {
+    /// Model size rule.
+    pub budget: Budget,
+    /// Iteration cap.
+    pub iterations: usize,
+    /// Seed of every random choice.
+    pub seed: u64,
+    /// Tone curve applied before the loss.
+    pub tone: Tone,
+    /// Weight λ of D-SSIM in `L1 + λ·D-SSIM`.
+    pub dssim_lambda: f64,
+    /// Mean learning rate, in units of the slice domain's diagonal.
+    pub lr_mean: f64,
+    /// Cholesky learning rate (log-diagonal and normalised off-diagonal, both unitless).
+    pub lr_cholesky: f64,
+    /// Weight learning rate, relative to the initial median |weight|.
+    pub lr_weight: f64,
+    /// Final learning-rate factor of the log-linear decay over `iterations`.
+    pub lr_final_factor: f64,
+    /// Densify/prune (and, for a PSNR target, evaluate) every this many iterations.
+    pub densify_every: usize,
+    /// Fraction of lobes split per densification when growing.
+    pub grow_fraction: f64,
+    /// Prune lobes whose |weight| falls below this fraction of the largest.
+    pub prune_relative: f64,
+    /// Write a checkpoint every this many iterations (0: never, except on interrupt).
+    pub checkpoint_every: usize,
+}
+
+impl Default for FitConfig {
+    fn default() -> Self {
+        Self {
+            budget: Budget::Lobes(100),
+            iterations: 1500,
+            seed: 1,
+            tone: Tone::Linear,
+            dssim_lambda: 0.2,
+            lr_mean: 2e-3,
+            lr_cholesky: 1e-2,
+            lr_weight: 2e-2,
+            lr_final_factor: 0.05,
+            densify_every: 100,
+            grow_fraction: 0.5,
+            prune_relative: 1e-4,
+            checkpoint_every: 200,
+        }
+    }
+}
+
+impl FitConfig {
+    fn check(&self) -> Result<()> {
+        let bad = |m: &str| Err(GiloError::InvalidArgument(m.into()));
+        match self.budget {
+            Budget::Lobes(0) => return bad("the lobe budget must be at least 1"),
+            Budget::TargetPsnr { psnr_db, max_lobes } if !(psnr_db.is_finite() && max_lobes > 0) => {
+                return bad("the PSNR target must be finite and the lobe cap ≥ 1");
+            }
+            _ => {}
+        }
+        let rates = [self.lr_mean, self.lr_cholesky, self.lr_weight, self.lr_final_factor, self.grow_fraction];
+        if rates.iter().any(|r| !(r.is_finite() && *r > 0.0)) || self.densify_every == 0 {
+            return bad("learning rates, decay, grow fraction and densify interval must be positive");
+        }
+        Ok(())
+    }
+
+    fn initial_lobes(&self) -> usize {
+        match self.budget {
+            Budget::Lobes(n) => n,
+            Budget::TargetPsnr { max_lobes, .. } => max_lobes.min(16),
+        }
+    }
+
+    fn max_lobes(&self) -> usize {
+        match self.budget {
+            Budget::Lobes(n) => n,
+            Budget::TargetPsnr { max_lobes, .. } => max_lobes,
+        }
+    }
+}
+
+/// The complete resumable state of a fit.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FitState {
+    /// Format tag.
+    pub format: String,
+    /// The configuration the state belongs to.
+    pub config: FitConfig,
+    /// Iterations completed.
+    pub iteration: usize,
+    /// Current parameters.
+    pub params: Params,
+    /// Optimiser state.
+    pub adam: Adam,
+    /// Generator state.
+    pub rng: u64,
+    /// Per-lobe accumulated ‖∂L/∂μ‖ since the last densification (the split criterion).
+    pub grad_accum: Vec<f64>,
+    /// Logged history.
+    pub history: Vec<HistoryPoint>,
+    /// True once the target was reached (or the iterations ran out).
+    pub done: bool,
+}
+
+const FORMAT: &str = "gilo-fit-checkpoint-1";
+
+/// Why [`Fitter::run`] returned.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Outcome {
+    /// Finished: the target or the iteration cap was reached.
+    Finished,
+    /// Interrupted by the stop flag; a checkpoint was written if a path was given.
+    Interrupted,
+}
+
+/// What the progress callback sees after each iteration.
+#[derive(Debug, Clone, Copy)]
+pub struct Progress {
+    /// Iterations completed.
+    pub iteration: usize,
+    /// Iteration cap.
+    pub iterations: usize,
+    /// This iteration's loss.
+    pub loss: f64,
+    /// Last evaluated PSNR (dB).
+    pub psnr: Option<f64>,
+    /// Current lobe count.
+    pub lobes: usize,
+}
+
+/// A reference slice prepared once: tone-mapped reference and the render options.
+struct Prepared {
+    slice: Slice,
+    target: Vec<f32>,
+    options: RenderOptions,
+}
+
+/// Fits a mixture to a [`Slicer`]'s slices.
+pub struct Fitter<'a> {
+    slices: Vec<Prepared>,
+    state: FitState,
+    backend: Backend,
+    _slicer: &'a dyn Slicer,
+}
+
+impl<'a> Fitter<'a> {
+    /// A fresh fit: seeded initialisation and a new optimiser.
+    pub fn new(slicer: &'a dyn Slicer, config: FitConfig, backend: Backend) -> Result<Self> {
+        config.check()?;
+        let mut rng = Rng::new(config.seed);
+        let m = initial_mixture(slicer, config.initial_lobes(), config.tone, &mut rng)?;
+        let params = Params::from_mixture(&m)?;
+        let adam = new_adam(&config, &params)?;
+        let n = params.len();
+        let state = FitState {
+            format: FORMAT.into(),
+            config,
+            iteration: 0,
+            params,
+            adam,
+            rng: rng.state(),
+            grad_accum: vec![0.0; n],
+            history: Vec::new(),
+            done: false,
+        };
+        Self::with_state(slicer, state, backend)
+    }
+
+    /// Resumes from a checkpoint, which must have been written for the same configuration.
+    pub fn resume(slicer: &'a dyn Slicer, config: &FitConfig, checkpoint: &Path, backend: Backend) -> Result<Self> {
+        let bytes = std::fs::read(checkpoint).map_err(|e| GiloError::Io(e).in_file(checkpoint))?;
+        let state: FitState = serde_json::from_slice(&bytes)
+            .map_err(|e| GiloError::Format(format!("not a gilo fit checkpoint: {e}")).in_file(checkpoint))?;
+        if state.format != FORMAT {
+            return Err(GiloError::Format(format!("checkpoint format {:?}", state.format)).in_file(checkpoint));
+        }
+        if &state.config != config {
+            return Err(GiloError::InvalidArgument(
+                "the checkpoint was written with different fit settings (seed, budget, iterations, ...)".into(),
+            )
+            .in_file(checkpoint));
+        }
+        Self::with_state(slicer, state, backend)
+    }
+
+    fn with_state(slicer: &'a dyn Slicer, state: FitState, backend: Backend) -> Result<Self> {
+        let tone = state.config.tone;
+        let slices = (0..slicer.count())
+            .map(|k| {
+                let slice = slicer.slice(k)?;
+                let target = tone.map(&slice.reference.data);
+                let mut options = RenderOptions::new(slice.reference.width, slice.reference.height, slice.domain);
+                options.backend = backend;
+                // Fit what a pixel integrates: lobes narrower than a pixel must not alias into spikes.
+                options.filter = gilo_raster::frame::Filter::Pixel;
+                Ok(Prepared { slice, target, options })
+            })
+            .collect::<Result<Vec<_>>>()?;
+        Ok(Self { slices, state, backend, _slicer: slicer })
+    }
+
+    /// The current state (for inspection and tests).
+    pub fn state(&self) -> &FitState {
+        &self.state
+    }
+
+    /// The current mixture.
+    pub fn mixture(&self) -> Result<Mixture> {
+        self.state.params.to_mixture()
+    }
+
+    /// Renders slice `k` of the current mixture (linear values).
+    pub fn render_slice(&self, k: usize) -> Result<Image> {
+        let p = self.slices.get(k).ok_or_else(|| GiloError::InvalidArgument(format!("no slice {k}")))?;
+        let (s, _) = slice_forward(&self.mixture()?, &p.slice.spec)?;
+        render_mixture(&s, &p.options)
+    }
+
+    /// The reference image of slice `k`.
+    pub fn slice_reference(&self, k: usize) -> Result<Image> {
+        self.slices.get(k).map(|p| p.slice.reference.clone()).ok_or_else(|| GiloError::InvalidArgument(format!("no slice {k}")))
+    }
+
+    /// PSNR (dB) of the tone-mapped render against the tone-mapped references, over all slices
+    /// (masked pixels only): `10 log10(peak² / MSE)` with `peak` the largest |reference|.
+    pub fn psnr(&self) -> Result<f64> {
+        let (mut se, mut count, mut peak) = (0.0f64, 0.0f64, 0.0f64);
+        for k in 0..self.slices.len() {
+            let img = self.render_slice(k)?;
+            let p = &self.slices[k];
+            let c = p.slice.reference.channels;
+            for (i, (&r, &t)) in img.data.iter().zip(&p.target).enumerate() {
+                let m = p.slice.mask.as_ref().map_or(1.0, |m| m[i / c] as f64);
+                se += m * (self.state.config.tone.apply(r) as f64 - t as f64).powi(2);
+                count += m;
+                peak = peak.max(m * t.abs() as f64);
+            }
+        }
+        Ok(10.0 * (peak * peak / (se / count.max(1.0)).max(1e-300)).log10())
+    }
+
+    /// Runs until finished or until `stop` is set; checkpoints go to `checkpoint` (atomically).
+    pub fn run(
+        &mut self,
+        checkpoint: Option<&Path>,
+        stop: &AtomicBool,
+        progress: &mut dyn FnMut(&Progress),
+    ) -> Result<Outcome> {
+        let mut rng = Rng::new(self.state.rng);
+        let mut last_psnr = self.state.history.iter().rev().find_map(|h| h.psnr);
+        while !self.state.done && self.state.iteration < self.state.config.iterations {
+            if stop.load(Ordering::SeqCst) {
+                self.state.rng = rng.state();
+                if let Some(path) = checkpoint {
+                    self.write_checkpoint(path)?;
+                }
+                return Ok(Outcome::Interrupted);
+            }
+            let k = rng.below(self.slices.len());
+            let loss_value = self.step(k)?;
+            self.state.iteration += 1;
+            let it = self.state.iteration;
+            let cfg = self.state.config.clone();
+            let mut psnr = None;
+            if it % cfg.densify_every == 0 || it == cfg.iterations {
+                let value = self.psnr()?;
+                psnr = Some(value);
+                last_psnr = psnr;
+                if let Budget::TargetPsnr { psnr_db, .. } = cfg.budget
+                    && value >= psnr_db
+                {
+                    self.state.done = true;
+                }
+                if !self.state.done && it < cfg.iterations {
+                    self.densify_and_prune()?;
+                }
+            }
+            self.state.history.push(HistoryPoint { iteration: it, loss: loss_value, psnr, lobes: self.state.params.len() });
+            self.state.rng = rng.state();
+            if cfg.checkpoint_every > 0
+                && it % cfg.checkpoint_every == 0
+                && let Some(path) = checkpoint
+            {
+                self.write_checkpoint(path)?;
+            }
+            progress(&Progress {
+                iteration: it,
+                iterations: cfg.iterations,
+                loss: loss_value,
+                psnr: last_psnr,
+                lobes: self.state.params.len(),
+            });
+        }
+        self.state.done = true;
+        if let Some(path) = checkpoint {
+            self.write_checkpoint(path)?;
+        }
+        Ok(Outcome::Finished)
+    }
+
+    /// One optimisation step on slice `k`; returns its loss.
+    fn step(&mut self, k: usize) -> Result<f64> {
+        let p = &self.slices[k];
+        let (value, grads, mean_grad_norms) = slice_loss_and_grad(&self.state.params, p, &self.state.config)?;
+        if grads.iter().any(|g| !g.is_finite()) {
+            return Err(GiloError::NonFinite(format!("gradient at iteration {}", self.state.iteration)));
+        }
+        for (acc, g) in self.state.grad_accum.iter_mut().zip(mean_grad_norms) {
+            *acc += g;
+        }
+        self.state.adam.step(&mut self.state.params.data, &grads)?;
+        Ok(value)
+    }
+
+    /// The training loss on slice `k` and its gradient with respect to the parameter vector.
+    pub fn loss_and_grad(&self, params: &Params, k: usize) -> Result<(f64, Vec<f64>)> {
+        let p = self.slices.get(k).ok_or_else(|| GiloError::InvalidArgument(format!("no slice {k}")))?;
+        slice_loss_and_grad(params, p, &self.state.config).map(|(v, g, _)| (v, g))
+    }
+
+    /// Prunes negligible lobes, then splits the lobes with the largest accumulated mean gradient:
+    /// enough to replace the pruned ones under a fixed budget, or a growth step under a target.
+    fn densify_and_prune(&mut self) -> Result<()> {
+        let cfg = self.state.config.clone();
+        let m = self.state.params.to_mixture()?;
+        let largest = m.weights().iter().fold(0.0f64, |a, w| a.max(w.abs()));
+        let mut keep = vec![true; m.len()];
+        for i in density::negligible(&m, cfg.prune_relative * largest) {
+            keep[i] = false;
+        }
+        if keep.iter().any(|k| !k) && keep.iter().any(|k| *k) {
+            self.state.adam.retain_lobes(&keep, &mut self.state.params.data)?;
+            self.state.params = Params { data: std::mem::take(&mut self.state.params.data), ..self.state.params.clone() };
+            self.state.grad_accum = self.state.grad_accum.iter().zip(&keep).filter(|(_, k)| **k).map(|(g, _)| *g).collect();
+        }
+        let n = self.state.params.len();
+        let room = cfg.max_lobes().saturating_sub(n);
+        let want = match cfg.budget {
+            Budget::Lobes(_) => room,
+            Budget::TargetPsnr { .. } => ((n as f64 * cfg.grow_fraction).ceil() as usize).min(room),
+        };
+        if want > 0 {
+            let mut order: Vec<usize> = (0..n).collect();
+            order.sort_by(|&a, &b| self.state.grad_accum[b].total_cmp(&self.state.grad_accum[a]).then(a.cmp(&b)));
+            order.truncate(want.min(n));
+            let m = self.state.params.to_mixture()?;
+            let mut parents = Mixture::new(m.dim(), m.channels())?;
+            for &i in &order {
+                let l = m.lobe(i);
+                parents.push(l.weight, l.mean, l.cov)?;
+            }
+            let (children, _) = density::split(&parents, &(0..parents.len()).collect::<Vec<_>>())?;
+            let mut keep = vec![true; n];
+            for &i in &order {
+                keep[i] = false;
+            }
+            self.state.adam.retain_lobes(&keep, &mut self.state.params.data)?;
+            let child_params = Params::from_mixture(&children)?;
+            self.state.adam.append_lobes(&child_params.data, &mut self.state.params.data)?;
+        }
+        self.state.grad_accum = vec![0.0; self.state.params.len()];
+        Ok(())
+    }
+
+    /// Writes the state atomically.
+    pub fn write_checkpoint(&self, path: &Path) -> Result<()> {
+        let located = |e: std::io::Error| GiloError::Io(e).in_file(path);
+        let mut f = AtomicFile::create(path).map_err(located)?;
+        serde_json::to_writer(&mut f, &self.state).map_err(|e| located(e.into()))?;
+        f.write_all(b"\n").map_err(located)?;
+        f.commit().map_err(located)
+    }
+
+    /// The backend in use.
+    pub fn backend(&self) -> Backend {
+        self.backend
+    }
+}
+
+/// The loss of one slice and its gradient by hand-written backward passes, in order: tone curve,
+/// loss, rasteriser, slice (conditioning), parameterisation. Also returns each lobe's ‖∂L/∂μ‖.
+fn slice_loss_and_grad(params: &Params, p: &Prepared, cfg: &FitConfig) -> Result<(f64, Vec<f64>, Vec<f64>)> {
+    let m = params.to_mixture()?;
+    let (sliced, cache) = slice_forward(&m, &p.slice.spec)?;
+    let rendered = render_mixture(&sliced, &p.options)?;
+    let reference = &p.slice.reference;
+    let shape = ImageShape { width: reference.width as usize, height: reference.height as usize, channels: reference.channels };
+    let pred = cfg.tone.map(&rendered.data);
+    let kind = LossKind::L1DSsim { lambda: cfg.dssim_lambda, ssim: Default::default() };
+    let out = loss(&kind, shape, &pred, &p.target, p.slice.mask.as_deref().map(Mask::F32))?;
+    let dimg: Vec<f32> = out.grad.iter().zip(&rendered.data).map(|(g, &x)| g * cfg.tone.derivative(x)).collect();
+    let dimg = Image::from_data(reference.width, reference.height, reference.channels, dimg)?;
+    let lg = render_backward(&sliced, &p.options, &dimg)?;
+    let upstream = MixtureGrad { weight: lg.weight, mean: lg.mean, cov: lg.cov };
+    let g_mix = slice_backward(&m, &cache, &upstream)?;
+    let norms = g_mix.mean.chunks_exact(m.dim()).map(|g| g.iter().map(|x| x * x).sum::<f64>().sqrt()).collect();
+    Ok((out.value, params.backward(&g_mix), norms))
+}
+
+/// A fresh optimiser for `params`: one group per parameter kind, each decaying log-linearly to
+/// `lr_final_factor` over the run; the weight rate is relative to the median initial |weight|.
+fn new_adam(cfg: &FitConfig, params: &Params) -> Result<Adam> {
+    let n = params.len();
+    let mut w: Vec<f64> = params.data[params.group_range(Group::Weight)].iter().map(|x| x.abs()).collect();
+    w.sort_by(f64::total_cmp);
+    let w_scale = w.get(w.len() / 2).copied().filter(|x| *x > 0.0).unwrap_or(1.0);
+    let schedule = Schedule::ExponentialTo { final_factor: cfg.lr_final_factor, steps: cfg.iterations as u64 };
+    let groups = [
+        ("weight", cfg.lr_weight * w_scale, Group::Weight),
+        ("mean", cfg.lr_mean, Group::Mean),
+        ("cholesky", cfg.lr_cholesky, Group::Cholesky),
+    ]
+    .into_iter()
+    .map(|(name, lr, g)| ParamGroup::per_lobe(name, lr, params.group_stride(g), n).with_schedule(schedule))
+    .collect();
+    Adam::new(AdamConfig::default(), groups)
+}
+
+/// The default checkpoint path beside an output file: `OUT.checkpoint.json`.
+pub fn checkpoint_path(output: &Path) -> PathBuf {
+    let mut name = output.file_name().map(|n| n.to_os_string()).unwrap_or_default();
+    name.push(".checkpoint.json");
+    output.with_file_name(name)
+}

@@ -1,0 +1,132 @@
+//! The slicer interface: "give me the reference slice at this conditioning coordinate".
+//!
+//! Any reference plugs in through [`Slicer`]: an image, a volume of slices, and later Walk on
+//! Spheres and ray-traced transport. A slicer owns a finite set of slices (index `0..count`), each
+//! a [`SliceSpec`] (how to slice the N-d mixture), a reference image over a rectangular domain of
+//! the kept coordinates, and an optional mask.
+
+use crate::slice::SliceSpec;
+use gilo_core::{GiloError, Result};
+use gilo_raster::image::Image;
+
+/// One reference slice.
+#[derive(Debug, Clone)]
+pub struct Slice {
+    /// How the N-d mixture is sliced to the two image axes.
+    pub spec: SliceSpec,
+    /// The reference image (linear values).
+    pub reference: Image,
+    /// Optional per-pixel mask (0 = ignore), W×H.
+    pub mask: Option<Vec<f32>>,
+    /// World rectangle `[x0, y0, x1, y1]` of the kept coordinates (render convention).
+    pub domain: [f64; 4],
+}
+
+/// A source of reference slices for fitting an N-d mixture.
+pub trait Slicer: Sync {
+    /// Dimension of the mixture being fitted.
+    fn dim(&self) -> usize;
+    /// Weight channels (the reference images' channel count).
+    fn channels(&self) -> usize;
+    /// Number of distinct slices.
+    fn count(&self) -> usize;
+    /// Slice `index` (in `0..count`).
+    fn slice(&self, index: usize) -> Result<Slice>;
+    /// The world box of every coordinate, `[lo, hi]` per axis, for initialisation.
+    fn bounds(&self) -> Vec<[f64; 2]>;
+}
+
+/// A single 2D image over `[0, 1]²`: fitting a 2D mixture directly (the slice is the identity).
+pub struct ImageSlicer {
+    image: Image,
+}
+
+impl ImageSlicer {
+    /// Wraps an image.
+    pub fn new(image: Image) -> Result<Self> {
+        if image.width == 0 || image.height == 0 {
+            return Err(GiloError::InvalidArgument("the image is empty".into()));
+        }
+        Ok(Self { image })
+    }
+}
+
+impl Slicer for ImageSlicer {
+    fn dim(&self) -> usize {
+        2
+    }
+    fn channels(&self) -> usize {
+        self.image.channels
+    }
+    fn count(&self) -> usize {
+        1
+    }
+    fn slice(&self, _index: usize) -> Result<Slice> {
+        Ok(Slice {
+            spec: SliceSpec::marginal(2, &[0, 1])?,
+            reference: self.image.clone(),
+            mask: None,
+            domain: [0.0, 0.0, 1.0, 1.0],
+        })
+    }
+    fn bounds(&self) -> Vec<[f64; 2]> {
+        vec![[0.0, 1.0]; 2]
+    }
+}
+
+/// A stack of K 2D images over `[0, 1]²`; slice k sits at `z = (k + ½)/K` and is fitted through
+/// conditioning the 3D mixture at that z (MATH.md §3). This is the Poisson kernel's path.
+pub struct VolumeSlicer {
+    slices: Vec<Image>,
+    masks: Option<Vec<Vec<f32>>>,
+}
+
+impl VolumeSlicer {
+    /// Wraps a stack of same-sized images, with optional per-slice masks.
+    pub fn new(slices: Vec<Image>, masks: Option<Vec<Vec<f32>>>) -> Result<Self> {
+        let first = slices.first().ok_or_else(|| GiloError::InvalidArgument("the volume has no slices".into()))?;
+        let shape = (first.width, first.height, first.channels);
+        if let Some(bad) = slices.iter().position(|s| (s.width, s.height, s.channels) != shape) {
+            return Err(GiloError::Dimension(format!("slice {bad} differs in size or channels from slice 0")));
+        }
+        if let Some(m) = &masks
+            && (m.len() != slices.len() || m.iter().any(|v| v.len() != (shape.0 * shape.1) as usize))
+        {
+            return Err(GiloError::Dimension("one W×H mask per slice is required".into()));
+        }
+        Ok(Self { slices, masks })
+    }
+
+    /// The z coordinate of slice `k`.
+    pub fn z(&self, k: usize) -> f64 {
+        (k as f64 + 0.5) / self.slices.len() as f64
+    }
+}
+
+impl Slicer for VolumeSlicer {
+    fn dim(&self) -> usize {
+        3
+    }
+    fn channels(&self) -> usize {
+        self.slices[0].channels
+    }
+    fn count(&self) -> usize {
+        self.slices.len()
+    }
+    fn slice(&self, index: usize) -> Result<Slice> {
+        let reference = self
+            .slices
+            .get(index)
+            .ok_or_else(|| GiloError::InvalidArgument(format!("slice {index} of {}", self.slices.len())))?
+            .clone();
+        Ok(Slice {
+            spec: SliceSpec::condition(3, &[2], &[self.z(index)])?,
+            reference,
+            mask: self.masks.as_ref().map(|m| m[index].clone()),
+            domain: [0.0, 0.0, 1.0, 1.0],
+        })
+    }
+    fn bounds(&self) -> Vec<[f64; 2]> {
+        vec![[0.0, 1.0]; 3]
+    }
+}

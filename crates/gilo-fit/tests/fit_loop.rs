@@ -1,0 +1,170 @@
+//! The fitting loop: end-to-end gradient against finite differences, convergence on known
+//! mixtures (2D, and 3D through conditioning at z), growth to a PSNR target, and bit-exact
+//! resume after an interruption.
+
+use gilo_core::synthetic::Rng;
+use gilo_core::{Mixture, ops};
+use gilo_fit::fit::{Budget, FitConfig, Fitter, Outcome};
+use gilo_fit::slicer::{ImageSlicer, Slicer, VolumeSlicer};
+use gilo_fit::tone::Tone;
+use gilo_raster::frame::Filter;
+use gilo_raster::image::Image;
+use gilo_raster::render::{Backend, RenderOptions, render_mixture};
+use std::sync::atomic::{AtomicBool, Ordering};
+
+fn truth_2d(rng: &mut Rng, n: usize, channels: usize) -> Mixture {
+    let mut m = Mixture::new(2, channels).unwrap();
+    for _ in 0..n {
+        let (sx, sy) = (rng.uniform(0.05, 0.15), rng.uniform(0.05, 0.15));
+        let c = rng.uniform(-0.5, 0.5) * sx * sy;
+        let w: Vec<f64> = (0..channels).map(|_| rng.uniform(0.02, 0.06)).collect();
+        m.push(&w, &[rng.uniform(0.25, 0.75), rng.uniform(0.25, 0.75)], &[sx * sx, c, c, sy * sy]).unwrap();
+    }
+    m
+}
+
+fn render(m: &Mixture, w: u32, h: u32) -> Image {
+    let mut o = RenderOptions::new(w, h, [0.0, 0.0, 1.0, 1.0]);
+    o.backend = Backend::Cpu;
+    o.filter = Filter::Pixel;
+    render_mixture(m, &o).unwrap()
+}
+
+fn quick(budget: Budget, iterations: usize) -> FitConfig {
+    FitConfig { budget, iterations, densify_every: 50, checkpoint_every: 10, ..Default::default() }
+}
+
+fn no_stop() -> AtomicBool {
+    AtomicBool::new(false)
+}
+
+#[test]
+fn end_to_end_gradient_matches_finite_differences() {
+    let mut rng = Rng::new(1);
+    let reference = render(&truth_2d(&mut rng, 4, 2), 40, 28);
+    let slicer = ImageSlicer::new(reference).unwrap();
+    for tone in [Tone::Linear, Tone::Log1p] {
+        let cfg = FitConfig { tone, ..quick(Budget::Lobes(5), 10) };
+        let fitter = Fitter::new(&slicer, cfg, Backend::Cpu).unwrap();
+        let params = fitter.state().params.clone();
+        let (_, grad) = fitter.loss_and_grad(&params, 0).unwrap();
+        for trial in 0..4 {
+            let dir: Vec<f64> = (0..params.data.len()).map(|_| rng.uniform(-1.0, 1.0)).collect();
+            let slope: f64 = grad.iter().zip(&dir).map(|(g, d)| g * d).sum();
+            let h = 1e-4;
+            let at = |s: f64| {
+                let mut p = params.clone();
+                p.data.iter_mut().zip(&dir).for_each(|(x, d)| *x += s * d);
+                fitter.loss_and_grad(&p, 0).unwrap().0
+            };
+            let numeric = (at(h) - at(-h)) / (2.0 * h);
+            let err = (numeric - slope).abs() / numeric.abs().max(1e-12);
+            assert!(err < 0.02, "{tone:?} trial {trial}: analytic {slope:e} vs numeric {numeric:e}");
+        }
+    }
+}
+
+#[test]
+fn image_fit_converges_on_a_known_mixture() {
+    let mut rng = Rng::new(2);
+    let reference = render(&truth_2d(&mut rng, 5, 3), 48, 32);
+    let slicer = ImageSlicer::new(reference).unwrap();
+    let mut fitter = Fitter::new(&slicer, quick(Budget::Lobes(8), 400), Backend::Cpu).unwrap();
+    let before = fitter.psnr().unwrap();
+    assert_eq!(fitter.run(None, &no_stop(), &mut |_| {}).unwrap(), Outcome::Finished);
+    let after = fitter.psnr().unwrap();
+    assert!(after > before + 10.0 && after > 35.0, "PSNR {before:.1} → {after:.1} dB");
+}
+
+#[test]
+fn volume_fit_through_conditioning_at_z() {
+    // A 3D mixture's slices at z_k = (k + ½)/K, by the core's conditioning (independent path).
+    let mut rng = Rng::new(3);
+    let mut truth = Mixture::new(3, 1).unwrap();
+    for _ in 0..4 {
+        let s = rng.uniform(0.08, 0.14);
+        let c = 0.5 * s * 0.15;
+        let mean = [rng.uniform(0.3, 0.7), rng.uniform(0.3, 0.7), rng.uniform(0.3, 0.7)];
+        truth.push(&[0.05], &mean, &[s * s, 0.0, c, 0.0, s * s, 0.0, c, 0.0, 0.15 * 0.15]).unwrap();
+    }
+    let k = 6;
+    let slices: Vec<Image> = (0..k)
+        .map(|i| render(&ops::condition_on(&truth, &[2], &[(i as f64 + 0.5) / k as f64]).unwrap(), 32, 32))
+        .collect();
+    let slicer = VolumeSlicer::new(slices, None).unwrap();
+    assert_eq!((slicer.dim(), slicer.count()), (3, k));
+    let mut fitter = Fitter::new(&slicer, quick(Budget::Lobes(10), 600), Backend::Cpu).unwrap();
+    let before = fitter.psnr().unwrap();
+    fitter.run(None, &no_stop(), &mut |_| {}).unwrap();
+    let after = fitter.psnr().unwrap();
+    assert!(after > before + 6.0 && after > 28.0, "volume PSNR {before:.1} → {after:.1} dB");
+}
+
+#[test]
+fn target_psnr_grows_the_model_and_stops() {
+    let mut rng = Rng::new(4);
+    let reference = render(&truth_2d(&mut rng, 40, 1), 48, 32);
+    let slicer = ImageSlicer::new(reference).unwrap();
+    let cfg = quick(Budget::TargetPsnr { psnr_db: 42.0, max_lobes: 64 }, 2000);
+    let mut fitter = Fitter::new(&slicer, cfg, Backend::Cpu).unwrap();
+    fitter.run(None, &no_stop(), &mut |_| {}).unwrap();
+    let state = fitter.state();
+    let evaluated: Vec<_> = state.history.iter().filter(|h| h.psnr.is_some()).collect();
+    assert!(state.iteration < 2000, "stopped at the target, not the cap");
+    assert!(evaluated.last().unwrap().psnr.unwrap() >= 42.0);
+    assert!(state.params.len() > 16 && state.params.len() <= 64, "grew to {}", state.params.len());
+}
+
+#[test]
+fn interrupted_fit_resumes_bit_identically() {
+    let mut rng = Rng::new(5);
+    let reference = render(&truth_2d(&mut rng, 6, 2), 40, 24);
+    let slicer = ImageSlicer::new(reference).unwrap();
+    let cfg = quick(Budget::TargetPsnr { psnr_db: 60.0, max_lobes: 40 }, 120);
+    let dir = std::env::temp_dir().join(format!("gilo-fit-resume-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let ckpt = dir.join("fit.checkpoint.json");
+
+    let mut whole = Fitter::new(&slicer, cfg.clone(), Backend::Cpu).unwrap();
+    whole.run(None, &no_stop(), &mut |_| {}).unwrap();
+
+    let stop = AtomicBool::new(false);
+    let mut first = Fitter::new(&slicer, cfg.clone(), Backend::Cpu).unwrap();
+    let outcome = first
+        .run(Some(&ckpt), &stop, &mut |p| {
+            if p.iteration == 57 {
+                stop.store(true, Ordering::SeqCst);
+            }
+        })
+        .unwrap();
+    assert_eq!(outcome, Outcome::Interrupted);
+    drop(first);
+    let mut resumed = Fitter::resume(&slicer, &cfg, &ckpt, Backend::Cpu).unwrap();
+    assert_eq!(resumed.state().iteration, 57);
+    resumed.run(Some(&ckpt), &no_stop(), &mut |_| {}).unwrap();
+    assert_eq!(resumed.state().params, whole.state().params, "same bits as the uninterrupted run");
+    assert_eq!(resumed.state().history, whole.state().history);
+
+    let other = FitConfig { seed: 99, ..cfg };
+    assert!(Fitter::resume(&slicer, &other, &ckpt, Backend::Cpu).is_err(), "settings must match");
+    std::fs::write(&ckpt, "{not json").unwrap();
+    let err = Fitter::resume(&slicer, &quick(Budget::Lobes(3), 5), &ckpt, Backend::Cpu).err().unwrap().to_string();
+    assert!(err.contains("fit.checkpoint.json"), "{err}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn bad_configurations_and_inputs_are_rejected() {
+    let img = Image::zeros(8, 8, 1);
+    let slicer = ImageSlicer::new(img.clone()).unwrap();
+    assert!(Fitter::new(&slicer, quick(Budget::Lobes(0), 10), Backend::Cpu).is_err());
+    let nan_rate = FitConfig { lr_mean: f64::NAN, ..quick(Budget::Lobes(2), 10) };
+    assert!(Fitter::new(&slicer, nan_rate, Backend::Cpu).is_err());
+    assert!(VolumeSlicer::new(vec![img.clone(), Image::zeros(4, 8, 1)], None).is_err());
+    assert!(VolumeSlicer::new(Vec::new(), None).is_err());
+    assert!(ImageSlicer::new(Image::zeros(0, 0, 1)).is_err());
+    // An all-black image still fits without NaN.
+    let mut f = Fitter::new(&slicer, quick(Budget::Lobes(3), 20), Backend::Cpu).unwrap();
+    f.run(None, &no_stop(), &mut |_| {}).unwrap();
+    assert!(f.mixture().unwrap().weights().iter().all(|w| w.is_finite()));
+}

@@ -1,0 +1,135 @@
+//! Central finite differences (f64) of the whole chain parameters → mixture → slice → scalar,
+//! for conditioning on every choice of coordinates in dims 2–4, and for marginals.
+
+use gilo_core::Mixture;
+use gilo_core::synthetic::Rng;
+use gilo_fit::params::{MixtureGrad, Params};
+use gilo_fit::slice::{SliceSpec, slice_backward, slice_forward};
+
+fn random_mixture(rng: &mut Rng, n: usize, d: usize, c: usize) -> Mixture {
+    let mut m = Mixture::new(d, c).unwrap();
+    for _ in 0..n {
+        let mut l = vec![0.0; d * d];
+        for r in 0..d {
+            for k in 0..=r {
+                l[r * d + k] = if r == k { rng.uniform(0.4, 0.9) } else { rng.uniform(-0.3, 0.3) };
+            }
+        }
+        let cov: Vec<f64> = (0..d * d).map(|e| (0..d).map(|k| l[(e / d) * d + k] * l[(e % d) * d + k]).sum()).collect();
+        let w: Vec<f64> = (0..c).map(|_| rng.uniform(-1.0, 1.5)).collect();
+        let mean: Vec<f64> = (0..d).map(|_| rng.uniform(-0.5, 0.5)).collect();
+        m.push(&w, &mean, &cov).unwrap();
+    }
+    m
+}
+
+/// A scalar of the sliced mixture with random fixed upstream coefficients, and its gradient.
+struct Probe {
+    gw: Vec<f64>,
+    gmu: Vec<f64>,
+    gcov: Vec<f64>,
+}
+
+impl Probe {
+    fn new(rng: &mut Rng, n: usize, f: usize, c: usize) -> Self {
+        let mut gcov = vec![0.0; n * f * f];
+        for i in 0..n {
+            for r in 0..f {
+                for k in 0..=r {
+                    let v = rng.uniform(-1.0, 1.0);
+                    gcov[i * f * f + r * f + k] = v;
+                    gcov[i * f * f + k * f + r] = v;
+                }
+            }
+        }
+        Self {
+            gw: (0..n * c).map(|_| rng.uniform(-1.0, 1.0)).collect(),
+            gmu: (0..n * f).map(|_| rng.uniform(-1.0, 1.0)).collect(),
+            gcov,
+        }
+    }
+
+    fn value(&self, s: &Mixture) -> f64 {
+        let dot = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(x, y)| x * y).sum::<f64>();
+        dot(&self.gw, s.weights()) + dot(&self.gmu, s.means()) + dot(&self.gcov, s.covs())
+    }
+
+    fn grad(&self) -> MixtureGrad {
+        MixtureGrad { weight: self.gw.clone(), mean: self.gmu.clone(), cov: self.gcov.clone() }
+    }
+}
+
+fn check(m: &Mixture, spec: &SliceSpec, rng: &mut Rng) {
+    let params = Params::from_mixture(m).unwrap();
+    let (sliced, cache) = slice_forward(m, spec).unwrap();
+    let probe = Probe::new(rng, m.len(), spec.keep.len(), m.channels());
+    let g_mix = slice_backward(m, &cache, &probe.grad()).unwrap();
+    let analytic = params.backward(&g_mix);
+    let f = |p: &Params| probe.value(&slice_forward(&p.to_mixture().unwrap(), spec).unwrap().0);
+    assert!(probe.value(&sliced).is_finite());
+    let h = 1e-6;
+    let mut worst: f64 = 0.0;
+    for e in 0..params.data.len() {
+        let (mut plus, mut minus) = (params.clone(), params.clone());
+        plus.data[e] += h;
+        minus.data[e] -= h;
+        let numeric = (f(&plus) - f(&minus)) / (2.0 * h);
+        let err = (numeric - analytic[e]).abs() / (1.0 + numeric.abs());
+        worst = worst.max(err);
+    }
+    assert!(worst < 1e-6, "spec {spec:?}: worst FD error {worst:e}");
+}
+
+#[test]
+fn conditioning_backward_matches_finite_differences_for_every_split() {
+    let mut rng = Rng::new(11);
+    for d in 2..=4usize {
+        let m = random_mixture(&mut rng, 3, d, 2);
+        // Every non-empty proper subset of coordinates as the conditioned set.
+        for mask in 1..(1u32 << d) - 1 {
+            let fixed: Vec<usize> = (0..d).filter(|k| mask & (1 << k) != 0).collect();
+            let values: Vec<f64> = fixed.iter().map(|_| rng.uniform(-0.6, 0.6)).collect();
+            check(&m, &SliceSpec::condition(d, &fixed, &values).unwrap(), &mut rng);
+        }
+    }
+}
+
+#[test]
+fn marginal_and_identity_backward_match_finite_differences() {
+    let mut rng = Rng::new(12);
+    for d in 2..=4usize {
+        let m = random_mixture(&mut rng, 3, d, 1);
+        check(&m, &SliceSpec::marginal(d, &[d - 1, 0]).unwrap(), &mut rng);
+        check(&m, &SliceSpec::marginal(d, &(0..d).collect::<Vec<_>>()).unwrap(), &mut rng);
+    }
+}
+
+#[test]
+fn forward_matches_core_conditioning() {
+    let mut rng = Rng::new(13);
+    let m = random_mixture(&mut rng, 4, 3, 1);
+    let (ours, _) = slice_forward(&m, &SliceSpec::condition(3, &[2], &[0.3]).unwrap()).unwrap();
+    let core = gilo_core::ops::condition_on(&m, &[2], &[0.3]).unwrap();
+    for (a, b) in ours.weights().iter().chain(ours.means()).chain(ours.covs()).zip(core.weights().iter().chain(core.means()).chain(core.covs())) {
+        assert!((a - b).abs() < 1e-12 * (1.0 + b.abs()));
+    }
+}
+
+#[test]
+fn params_round_trip_and_resize() {
+    let mut rng = Rng::new(14);
+    let m = random_mixture(&mut rng, 5, 3, 2);
+    let p = Params::from_mixture(&m).unwrap();
+    let back = p.to_mixture().unwrap();
+    for (a, b) in back.covs().iter().zip(m.covs()) {
+        assert!((a - b).abs() < 1e-12);
+    }
+    let mut q = p.clone();
+    q.retain(&[true, false, true, false, true]);
+    assert_eq!(q.len(), 3);
+    let mq = q.to_mixture().unwrap();
+    assert_eq!(mq.lobe(1).mean, back.lobe(2).mean);
+    q.append(&p).unwrap();
+    assert_eq!(q.len(), 8);
+    assert_eq!(q.to_mixture().unwrap().lobe(3).weight, back.lobe(0).weight);
+}

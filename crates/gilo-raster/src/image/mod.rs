@@ -1,0 +1,123 @@
+//! f32 images: the rasteriser's output, EXR (linear) and PNG (preview) files, and u32 patch masks.
+//!
+//! * EXR is linear f32. Channel names: C = 1 → `Y`; 2 → `R,G`; 3 → `R,G,B`; 4 → `R,G,B,A`.
+//!   Reading accepts any of these (and half or u32 samples, e.g. RGB half environment maps).
+//! * PNG output is a preview: RGB is tone-mapped, scalar data colour-mapped ([`colormap`]).
+//!   PNG input is decoded from sRGB to linear.
+//! * Masks are greyscale or indexed PNGs whose sample values (palette indices) are patch ids.
+//! * Writes are atomic: a temporary file in the same directory, then a rename.
+//!
+//! Errors name the file (`path: problem`).
+
+pub mod colormap;
+mod exr_io;
+mod png_io;
+
+use gilo_core::{GiloError, Result};
+use std::path::Path;
+
+pub use png_io::read_mask_png;
+
+/// A W×H image of C f32 channels, interleaved (`data[(y·W + x)·C + c]`), row 0 first.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Image {
+    /// Width W.
+    pub width: u32,
+    /// Height H.
+    pub height: u32,
+    /// Channels C (1..=4).
+    pub channels: usize,
+    /// `W·H·C` samples.
+    pub data: Vec<f32>,
+}
+
+/// A W×H u32 patch-id image (`ids[y·W + x]`).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct MaskImage {
+    /// Width W.
+    pub width: u32,
+    /// Height H.
+    pub height: u32,
+    /// `W·H` ids.
+    pub ids: Vec<u32>,
+}
+
+impl Image {
+    /// A zero image.
+    pub fn zeros(width: u32, height: u32, channels: usize) -> Self {
+        Self { width, height, channels, data: vec![0.0; width as usize * height as usize * channels] }
+    }
+
+    /// An image from interleaved samples, checking `data.len() = W·H·C` and `1 ≤ C ≤ 4`.
+    pub fn from_data(width: u32, height: u32, channels: usize, data: Vec<f32>) -> Result<Self> {
+        if !(1..=4).contains(&channels) {
+            return Err(GiloError::InvalidArgument(format!("images have 1..=4 channels, got {channels}")));
+        }
+        if data.len() != width as usize * height as usize * channels {
+            return Err(GiloError::Dimension(format!(
+                "{width}x{height}x{channels} image needs {} samples, got {}",
+                width as usize * height as usize * channels,
+                data.len()
+            )));
+        }
+        Ok(Self { width, height, channels, data })
+    }
+
+    /// Sample (x, y, c).
+    pub fn get(&self, x: u32, y: u32, c: usize) -> f32 {
+        self.data[(y as usize * self.width as usize + x as usize) * self.channels + c]
+    }
+
+    /// `max |v|` over all samples (0 for an empty image).
+    pub fn max_abs(&self) -> f32 {
+        self.data.iter().fold(0.0f32, |m, v| m.max(v.abs()))
+    }
+
+    /// `max |a − b|` over all samples of two images of the same shape.
+    pub fn max_abs_diff(&self, other: &Image) -> Result<f32> {
+        if (self.width, self.height, self.channels) != (other.width, other.height, other.channels) {
+            return Err(GiloError::Dimension("images differ in shape".into()));
+        }
+        Ok(self.data.iter().zip(&other.data).fold(0.0f32, |m, (a, b)| m.max((a - b).abs())))
+    }
+
+    /// Writes `.exr` (linear) or `.png` (preview) by the file extension, atomically.
+    pub fn write(&self, path: &Path) -> Result<()> {
+        match extension(path).as_deref() {
+            Some("exr") => atomic_write(path, |tmp| exr_io::write_exr(self, tmp)),
+            Some("png") => atomic_write(path, |tmp| png_io::write_png_preview(self, tmp)),
+            _ => Err(GiloError::InvalidArgument(format!("{}: output must end in .exr or .png", path.display()))),
+        }
+    }
+
+    /// Reads an `.exr` (any float type, up to 4 channels) or `.png` (sRGB decoded to linear).
+    pub fn read(path: &Path) -> Result<Image> {
+        let r = match extension(path).as_deref() {
+            Some("exr") => exr_io::read_exr(path),
+            Some("png") => png_io::read_png(path),
+            _ => Err(GiloError::InvalidArgument("input image must end in .exr or .png".into())),
+        };
+        r.map_err(|e| e.in_file(path))
+    }
+}
+
+fn extension(path: &Path) -> Option<String> {
+    path.extension().and_then(|e| e.to_str()).map(|e| e.to_ascii_lowercase())
+}
+
+/// Runs `write(tmp)` on a temporary path beside `path`, then renames it over `path`; on failure
+/// the temporary file is removed and the error names `path`.
+pub fn atomic_write(path: &Path, write: impl FnOnce(&Path) -> Result<()>) -> Result<()> {
+    let dir = match path.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
+        _ => std::path::PathBuf::from("."),
+    };
+    let name =
+        path.file_name().ok_or_else(|| GiloError::InvalidArgument(format!("{}: not a file path", path.display())))?;
+    let tmp = dir.join(format!(".{}.tmp{}", name.to_string_lossy(), std::process::id()));
+    let result = write(&tmp).and_then(|()| std::fs::rename(&tmp, path).map_err(GiloError::from));
+    if result.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    result.map_err(|e| e.in_file(path))
+}

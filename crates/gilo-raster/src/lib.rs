@@ -1,0 +1,32 @@
+//! gilo-raster: tile-binned additive splatting of 2D Gaussian mixtures, forward and backward.
+//!
+//! A W×H×C image over a domain gets, at pixel centre `p`,
+//! `I(p) = Σ_k w_k N(p; μ_k, Σ_k + F) · s_k(p)` (F: the pixel filter's variance, s: the
+//! cutoff taper with a documented error bound, [`cutoff`]). Two backends share one meaning and
+//! the same per-lobe/per-pixel functions ([`lobe`], [`tiles`], [`exp`], mirrored in
+//! `shaders/common.wgsl`): the WGSL pipeline on wgpu ([`gpu`]) and a CPU rayon path ([`cpu`]),
+//! both running bin (count → prefix sum → emit → per-tile sort) then a per-tile gather in
+//! lobe-index order. The backward pass ([`grad`]) gives ∂L/∂(w, μ, Σ) per lobe.
+//!
+//! Entry points: [`render::render_mixture`], [`render::render_backward`], [`bench::summary`].
+
+pub mod bench;
+pub mod cpu;
+pub mod cutoff;
+pub mod exp;
+pub mod frame;
+pub mod gpu;
+pub mod grad;
+pub mod image;
+pub mod lobe;
+pub mod render;
+pub mod shaders;
+pub mod tiles;
+
+pub use cutoff::Cutoff;
+pub use frame::{Filter, Frame};
+pub use grad::LobeGrads;
+pub use image::{Image, MaskImage};
+pub use render::{
+    Backend, PatchMask, RenderOptions, RenderReport, Tuning, render_backward, render_mixture, render_mixture_report,
+};

@@ -1,0 +1,317 @@
+//! The high-level entry points: render a 2D mixture to an [`Image`], and back-propagate an image
+//! gradient to the lobes, on the GPU or the CPU with one meaning.
+//!
+//! Pixel `(i, j)` gets `Σ_k w_k N(p_ij; μ_k, Σ_k + F) · s_k(q)` (F the filter's variance, s the
+//! taper of [`crate::cutoff`]), and with a patch mask only lobes whose id equals the mask value
+//! at that pixel contribute.
+
+use crate::cpu::{self, ForwardStats, SimdLevel};
+use crate::cutoff::{Cutoff, DEFAULT_TOLERANCE};
+use crate::frame::{Filter, Frame};
+use crate::gpu::{self, Availability, GpuContext};
+use crate::grad::LobeGrads;
+use crate::image::{Image, MaskImage};
+use crate::lobe::{self, Prepared};
+use crate::tiles::TileGrid;
+use gilo_core::{GiloError, Mixture, Result};
+use std::str::FromStr;
+use std::sync::Arc;
+use std::time::Instant;
+
+/// Which implementation runs a render.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Backend {
+    /// A hardware GPU when there is one; otherwise (no adapter, or only a software adapter such
+    /// as llvmpipe, which is slower than the CPU path) the CPU path, with a warning.
+    #[default]
+    Auto,
+    /// The wgpu pipeline on whatever adapter exists (llvmpipe included); an error without one.
+    Gpu,
+    /// The CPU rayon path.
+    Cpu,
+}
+
+impl FromStr for Backend {
+    type Err = GiloError;
+    fn from_str(s: &str) -> Result<Self> {
+        match s {
+            "auto" => Ok(Backend::Auto),
+            "gpu" => Ok(Backend::Gpu),
+            "cpu" => Ok(Backend::Cpu),
+            other => Err(GiloError::InvalidArgument(format!("unknown backend '{other}' (expected auto, gpu or cpu)"))),
+        }
+    }
+}
+
+impl std::fmt::Display for Backend {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Backend::Auto => "auto",
+            Backend::Gpu => "gpu",
+            Backend::Cpu => "cpu",
+        })
+    }
+}
+
+/// Memory and instruction-set knobs (defaults suit real use; tests shrink them to force
+/// chunking).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Tuning {
+    /// Most (tile, lobe) pairs binned at once (both backends).
+    pub max_pairs: u64,
+    /// Cap on any one GPU storage binding, bytes (never above 128 MiB or the device limit).
+    pub max_binding_bytes: Option<u64>,
+    /// CPU instruction set; `None` picks the widest available.
+    pub simd: Option<SimdLevel>,
+}
+
+impl Default for Tuning {
+    fn default() -> Self {
+        Self { max_pairs: cpu::DEFAULT_MAX_PAIRS, max_binding_bytes: None, simd: None }
+    }
+}
+
+/// A patch mask: the id image and one patch id per lobe.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PatchMask {
+    /// W×H ids; a lobe adds at a pixel only where the id equals its own.
+    pub mask: MaskImage,
+    /// One id per lobe of the mixture.
+    pub patch_ids: Vec<u32>,
+}
+
+/// Everything a render needs besides the mixture.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RenderOptions {
+    /// Image width W.
+    pub width: u32,
+    /// Image height H.
+    pub height: u32,
+    /// World domain `[x0, y0, x1, y1]`; row 0 samples `y = y0 + ½hy`.
+    pub domain: [f64; 4],
+    /// Which implementation.
+    pub backend: Backend,
+    /// Point or pixel filter.
+    pub filter: Filter,
+    /// Relative mass tolerance τ of the per-lobe cutoff (see [`crate::cutoff`]).
+    pub tolerance: f64,
+    /// Optional patch mask.
+    pub mask: Option<PatchMask>,
+    /// Chunking and SIMD knobs.
+    pub tuning: Tuning,
+}
+
+impl RenderOptions {
+    /// W×H over `domain` with the defaults: auto backend, point filter, τ = 1e-4, no mask.
+    pub fn new(width: u32, height: u32, domain: [f64; 4]) -> Self {
+        Self {
+            width,
+            height,
+            domain,
+            backend: Backend::Auto,
+            filter: Filter::Point,
+            tolerance: DEFAULT_TOLERANCE,
+            mask: None,
+            tuning: Tuning::default(),
+        }
+    }
+
+    /// The pixel grid.
+    pub fn frame(&self) -> Result<Frame> {
+        Frame::new(self.width, self.height, self.domain)
+    }
+}
+
+/// What a render did.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RenderReport {
+    /// The backend that ran ("cpu" or "gpu").
+    pub backend: &'static str,
+    /// Adapter name for GPU runs, SIMD level for CPU runs.
+    pub device: String,
+    /// Work counters.
+    pub stats: ForwardStats,
+    /// Wall time in seconds (preparation included).
+    pub seconds: f64,
+}
+
+/// A checked render request (shared by both backends).
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Job<'a> {
+    pub mixture: &'a Mixture,
+    pub frame: Frame,
+    pub filter: Filter,
+    pub cutoff: Cutoff,
+    pub mask: Option<&'a PatchMask>,
+    pub tuning: Tuning,
+}
+
+impl<'a> Job<'a> {
+    fn new(mixture: &'a Mixture, opts: &'a RenderOptions) -> Result<Self> {
+        let frame = opts.frame()?;
+        let cutoff = Cutoff::from_tolerance(opts.tolerance)?;
+        lobe::check_mixture(mixture, opts.mask.as_ref().map(|m| m.patch_ids.as_slice()))?;
+        if let Some(m) = &opts.mask {
+            if (m.mask.width, m.mask.height) != (opts.width, opts.height) {
+                return Err(GiloError::Dimension(format!(
+                    "mask is {}x{} but the image is {}x{}",
+                    m.mask.width, m.mask.height, opts.width, opts.height
+                )));
+            }
+            if m.mask.ids.len() != frame.pixels() {
+                return Err(GiloError::Dimension("mask has the wrong number of ids".into()));
+            }
+        }
+        Ok(Self { mixture, frame, filter: opts.filter, cutoff, mask: opts.mask.as_ref(), tuning: opts.tuning })
+    }
+
+    /// The lobes prepared for `frame` (the whole image or a band of it).
+    pub fn prepare(&self, frame: &Frame) -> Result<Prepared> {
+        lobe::prepare(self.mixture, frame, self.filter, &self.cutoff, self.mask.map(|m| m.patch_ids.as_slice()))
+    }
+
+    /// The mask ids of rows `r0..r1`, if there is a mask.
+    pub fn mask_rows(&self, r0: u32, r1: u32) -> Option<&'a [u32]> {
+        let w = self.frame.width as usize;
+        self.mask.map(|m| &m.mask.ids[r0 as usize * w..r1 as usize * w])
+    }
+
+    fn simd(&self) -> SimdLevel {
+        let top = SimdLevel::detect();
+        self.tuning.simd.map_or(top, |s| s.min(top))
+    }
+}
+
+enum Engine {
+    Cpu,
+    Gpu(Arc<GpuContext>),
+}
+
+fn engine(backend: Backend) -> Result<Engine> {
+    match backend {
+        Backend::Cpu => Ok(Engine::Cpu),
+        Backend::Gpu => match gpu::context() {
+            Availability::Ready(ctx) => Ok(Engine::Gpu(ctx)),
+            Availability::Unavailable(why) => Err(gpu::gpu_error(why)),
+        },
+        Backend::Auto => match gpu::context() {
+            Availability::Ready(ctx) if ctx.info.device_type != wgpu::DeviceType::Cpu => Ok(Engine::Gpu(ctx)),
+            Availability::Ready(ctx) => {
+                tracing::warn!(
+                    adapter = %ctx.info.name,
+                    "only a software GPU adapter was found; using the CPU path (use --backend gpu to force it)"
+                );
+                Ok(Engine::Cpu)
+            }
+            Availability::Unavailable(why) => {
+                tracing::warn!("{why}; using the CPU path");
+                Ok(Engine::Cpu)
+            }
+        },
+    }
+}
+
+/// Renders `mixture` (2D, 1..=4 channels) to a W×H×C image (see the module formula).
+pub fn render_mixture(mixture: &Mixture, opts: &RenderOptions) -> Result<Image> {
+    render_mixture_report(mixture, opts).map(|(img, _)| img)
+}
+
+/// [`render_mixture`] plus what ran and how much work it did.
+pub fn render_mixture_report(mixture: &Mixture, opts: &RenderOptions) -> Result<(Image, RenderReport)> {
+    let job = Job::new(mixture, opts)?;
+    let start = Instant::now();
+    let c = mixture.channels();
+    let (data, stats, backend, device) = match engine(opts.backend)? {
+        Engine::Cpu => {
+            let (data, stats) = render_cpu(&job)?;
+            (data, stats, "cpu", format!("{:?}", job.simd()))
+        }
+        Engine::Gpu(ctx) => {
+            let (data, stats) = ctx.render(&job)?;
+            (data, stats, "gpu", ctx.info.name.clone())
+        }
+    };
+    let image = Image::from_data(opts.width, opts.height, c, data)?;
+    let report = RenderReport { backend, device, stats, seconds: start.elapsed().as_secs_f64() };
+    tracing::debug!(?report, "render");
+    Ok((image, report))
+}
+
+fn render_cpu(job: &Job<'_>) -> Result<(Vec<f32>, ForwardStats)> {
+    let prepared = job.prepare(&job.frame)?;
+    let grid = TileGrid::new(job.frame.width, job.frame.height);
+    let c = job.mixture.channels();
+    let mut data = vec![0.0f32; job.frame.pixels() * c];
+    let stats = cpu::forward(
+        job.simd(),
+        &prepared.lobes,
+        &grid,
+        c,
+        job.mask_rows(0, job.frame.height),
+        job.tuning.max_pairs,
+        &mut data,
+    );
+    Ok((data, stats))
+}
+
+/// Back-propagates `dl_dimage = ∂L/∂image` (W×H×C, same shape as the render) to
+/// `∂L/∂(w, μ, Σ)` of every lobe (see [`crate::grad`] for the formulas and conventions).
+pub fn render_backward(mixture: &Mixture, opts: &RenderOptions, dl_dimage: &Image) -> Result<LobeGrads> {
+    let job = Job::new(mixture, opts)?;
+    let c = mixture.channels();
+    if (dl_dimage.width, dl_dimage.height, dl_dimage.channels) != (opts.width, opts.height, c) {
+        return Err(GiloError::Dimension(format!(
+            "dL/dimage is {}x{}x{}, the render is {}x{}x{c}",
+            dl_dimage.width, dl_dimage.height, dl_dimage.channels, opts.width, opts.height
+        )));
+    }
+    if dl_dimage.data.iter().any(|v| !v.is_finite()) {
+        return Err(GiloError::NonFinite("dL/dimage has NaN or infinite values".into()));
+    }
+    match engine(opts.backend)? {
+        Engine::Cpu => {
+            let prepared = job.prepare(&job.frame)?;
+            let grid = TileGrid::new(job.frame.width, job.frame.height);
+            let raw =
+                cpu::backward::backward(&prepared.lobes, &grid, c, job.mask_rows(0, job.frame.height), &dl_dimage.data);
+            let mut grads = LobeGrads::zeros(mixture.len(), c);
+            for (k, r) in raw.iter().enumerate() {
+                grads.add_raw(prepared.source[k] as usize, r, mixture, &job.frame, job.filter);
+            }
+            Ok(grads)
+        }
+        Engine::Gpu(ctx) => ctx.backward(&job, &dl_dimage.data),
+    }
+}
+
+/// Direct f64 evaluation of the (filtered, untruncated) mixture at every pixel centre, ignoring
+/// any mask: the reference the rasteriser is tested against. O(N·W·H).
+pub fn evaluate_direct(mixture: &Mixture, opts: &RenderOptions) -> Result<Image> {
+    let frame = opts.frame()?;
+    lobe::check_mixture(mixture, None)?;
+    let filtered = filtered_mixture(mixture, &frame, opts.filter)?;
+    let ev = filtered.evaluator()?;
+    let c = mixture.channels();
+    let mut data = vec![0.0f32; frame.pixels() * c];
+    let mut v = vec![0.0f64; c];
+    for j in 0..frame.height {
+        for i in 0..frame.width {
+            ev.eval_into(&frame.pixel_centre(i, j), &mut v)?;
+            let p = (j as usize * frame.width as usize + i as usize) * c;
+            for k in 0..c {
+                data[p + k] = v[k] as f32;
+            }
+        }
+    }
+    Image::from_data(frame.width, frame.height, c, data)
+}
+
+/// The mixture with the filter's variance added to every covariance: `Σ_k + diag(F)`.
+pub fn filtered_mixture(mixture: &Mixture, frame: &Frame, filter: Filter) -> Result<Mixture> {
+    let mut out = Mixture::new(2, mixture.channels())?;
+    for l in mixture.lobes() {
+        let [a, b, d] = lobe::effective_cov(l.cov, frame, filter);
+        out.push(l.weight, l.mean, &[a, b, b, d])?;
+    }
+    Ok(out)
+}
