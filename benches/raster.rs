@@ -6,7 +6,7 @@
 //! GILO_BENCH_SKIP_GPU_SCALE=1 to skip that one, which takes minutes on lavapipe).
 
 use criterion::{Criterion, Throughput};
-use gilo_raster::bench::{BenchOptions, bench_mixture, naive_render, summary};
+use gilo_raster::bench::{BenchOptions, bench_mixture, bench_mixture_sigma, naive_render, summary};
 use gilo_raster::gpu::{self, Availability};
 use gilo_raster::{Backend, RenderOptions, render_mixture, render_mixture_report};
 use std::time::{Duration, Instant};
@@ -70,7 +70,8 @@ fn main() {
     println!("\n{}", s.table());
 
     if gpu_ready && std::env::var("GILO_BENCH_SKIP_GPU_SCALE").is_err() {
-        let m = bench_mixture(1_000_000, 4).expect("mixture");
+        // Pixel-scale lobes (σ 0.4–4 px at 2048²), as the CPU scale test uses.
+        let m = bench_mixture_sigma(1_000_000, 4, 0.5 / 2048.0, 4.0 / 2048.0).expect("mixture");
         let start = Instant::now();
         let (gimg, rep) = render_mixture_report(&m, &opts(2048, Backend::Gpu)).expect("gpu render");
         let tg = start.elapsed().as_secs_f64();

@@ -28,12 +28,18 @@ pub struct BenchFitArgs {
     /// Also write the table as JSON here.
     #[arg(long)]
     json: Option<PathBuf>,
+    /// Write report.html with plots of error against lobes and time here.
+    #[arg(long)]
+    report: Option<PathBuf>,
 }
 
 /// Runs the quality table.
 pub fn run(a: BenchFitArgs) -> Result<(), GiloError> {
     let maps = if a.maps.is_empty() {
-        ["city", "courtyard", "forest", "studio"].iter().map(|n| PathBuf::from(format!("../shared/data/envmaps/{n}.exr"))).collect()
+        ["city", "courtyard", "forest", "studio"]
+            .iter()
+            .map(|n| PathBuf::from(format!("../shared/data/envmaps/{n}.exr")))
+            .collect()
     } else {
         a.maps.clone()
     };
@@ -44,6 +50,7 @@ pub fn run(a: BenchFitArgs) -> Result<(), GiloError> {
         "map", "lobes", "floats", "PSNR fit", "relL2", "grid", "PSNR base", "relL2", "time s", "sun lobe"
     );
     let mut rows = Vec::new();
+    let mut table: Vec<(String, gilo_fit::quality::QualityRow)> = Vec::new();
     for map in &maps {
         let img = Image::read(map)?;
         let img = box_downsample(&img, w, h).map_err(|e| e.in_file(map))?;
@@ -63,10 +70,68 @@ pub fn run(a: BenchFitArgs) -> Result<(), GiloError> {
                 r.sun_lobe_distance_px.map_or("none".into(), |d| format!("{d:.1} px"))
             );
             rows.push(json!({"map": name, "row": r}));
+            table.push((name.clone(), r));
         }
     }
+    if let Some(dir) = &a.report {
+        write_report(dir, &table)?;
+    }
     if let Some(p) = a.json {
-        crate::args::write_json(&p, &json!({"bench": "fit quality", "size": a.size, "iterations": a.iters, "rows": rows}))?;
+        crate::args::write_json(
+            &p,
+            &json!({"bench": "fit quality", "size": a.size, "iterations": a.iters, "rows": rows}),
+        )?;
     }
     Ok(())
+}
+
+/// Plots PSNR and relative L2 against floats for fit and baseline, and time against PSNR.
+fn write_report(dir: &std::path::Path, table: &[(String, gilo_fit::quality::QualityRow)]) -> Result<(), GiloError> {
+    use gilo_fit::report::{svg_plot, write_html};
+    std::fs::create_dir_all(dir).map_err(|e| GiloError::Io(e).in_file(dir))?;
+    let mut names: Vec<&String> = table.iter().map(|(n, _)| n).collect();
+    names.dedup();
+    let series =
+        |f: &dyn Fn(&gilo_fit::quality::QualityRow) -> (f64, f64), suffix: &str| -> Vec<(String, Vec<(f64, f64)>)> {
+            names
+                .iter()
+                .map(|n| (format!("{n} {suffix}"), table.iter().filter(|(m, _)| m == *n).map(|(_, r)| f(r)).collect()))
+                .collect()
+        };
+    let mut psnr = series(&|r| (r.floats as f64, r.fit_psnr_log1p), "fit");
+    psnr.extend(series(&|r| (r.floats as f64, r.baseline_psnr_log1p), "baseline"));
+    let mut rel = series(&|r| (r.floats as f64, r.fit_rel_l2), "fit");
+    rel.extend(series(&|r| (r.floats as f64, r.baseline_rel_l2), "baseline"));
+    let speed = series(&|r| (r.seconds, r.fit_psnr_log1p), "");
+    let as_ref = |v: &[(String, Vec<(f64, f64)>)]| v.iter().map(|(n, s)| (n.clone(), s.clone())).collect::<Vec<_>>();
+    let draw = |title: &str, x: &str, y: &str, v: &[(String, Vec<(f64, f64)>)], log: bool| {
+        let owned = as_ref(v);
+        let borrowed: Vec<(&str, Vec<(f64, f64)>)> = owned.iter().map(|(n, s)| (n.as_str(), s.clone())).collect();
+        svg_plot(title, x, y, &borrowed, log)
+    };
+    let figures = [
+        draw("PSNR of ln(1+x) against stored floats", "floats", "dB", &psnr, false),
+        draw("Relative L2 of linear radiance against stored floats", "floats", "rel L2", &rel, true),
+        draw("Speed against error: fit time and PSNR", "seconds", "dB", &speed, false),
+    ];
+    let rows: Vec<(String, String)> = table
+        .iter()
+        .map(|(n, r)| {
+            (
+                format!("{n}, {} lobes ({} floats)", r.lobes, r.floats),
+                format!(
+                    "fit {:.2} dB / relL2 {:.4}; baseline {}x{} {:.2} dB / {:.4}; {:.1} s; sun lobe {}",
+                    r.fit_psnr_log1p,
+                    r.fit_rel_l2,
+                    r.baseline_grid.0,
+                    r.baseline_grid.1,
+                    r.baseline_psnr_log1p,
+                    r.baseline_rel_l2,
+                    r.seconds,
+                    r.sun_lobe_distance_px.map_or("none".into(), |d| format!("{d:.1} px"))
+                ),
+            )
+        })
+        .collect();
+    write_html(&dir.join("report.html"), "gilo fit quality against the equal-float baseline", &figures, &[], &rows)
 }

@@ -163,7 +163,11 @@ fn slice_paths(args: &[PathBuf]) -> Result<Vec<PathBuf>, GiloError> {
         let mut v: Vec<PathBuf> = std::fs::read_dir(dir)
             .map_err(|e| GiloError::Io(e).in_file(dir))?
             .filter_map(|e| e.ok().map(|e| e.path()))
-            .filter(|p| p.extension().and_then(|e| e.to_str()).is_some_and(|e| ["exr", "png"].contains(&e.to_ascii_lowercase().as_str())))
+            .filter(|p| {
+                p.extension()
+                    .and_then(|e| e.to_str())
+                    .is_some_and(|e| ["exr", "png"].contains(&e.to_ascii_lowercase().as_str()))
+            })
             .collect();
         v.sort();
         if v.is_empty() {
@@ -235,6 +239,8 @@ fn write_report(fitter: &Fitter, o: &FitOptions, psnr: f64, seconds: f64) -> Res
     std::fs::create_dir_all(&dir).map_err(|e| GiloError::Io(e).in_file(&dir))?;
     let fitted = fitter.render_slice(0)?;
     let reference = fitter.slice_reference(0)?;
+    // The error as the loss sees it: |t(fit) − t(reference)|, mean over channels.
+    let tone = fitter.state().config.tone;
     let error = Image::from_data(
         fitted.width,
         fitted.height,
@@ -243,7 +249,9 @@ fn write_report(fitter: &Fitter, o: &FitOptions, psnr: f64, seconds: f64) -> Res
             .data
             .chunks_exact(fitted.channels)
             .zip(reference.data.chunks_exact(reference.channels))
-            .map(|(a, b)| a.iter().zip(b).map(|(x, y)| (x - y).abs()).sum::<f32>() / a.len() as f32)
+            .map(|(a, b)| {
+                a.iter().zip(b).map(|(x, y)| (tone.apply(*x) - tone.apply(*y)).abs()).sum::<f32>() / a.len() as f32
+            })
             .collect(),
     )?;
     fitted.write(&dir.join("fitted.png"))?;
@@ -268,7 +276,11 @@ fn write_report(fitter: &Fitter, o: &FitOptions, psnr: f64, seconds: f64) -> Res
         &dir.join("report.html"),
         "gilo fit",
         &figures,
-        &[("fitted (slice 0)", "fitted.png"), ("reference (slice 0)", "reference.png"), ("|error| (slice 0)", "error.png")],
+        &[
+            ("fitted (slice 0)", "fitted.png"),
+            ("reference (slice 0)", "reference.png"),
+            ("|t(fit) − t(reference)| (slice 0)", "error.png"),
+        ],
         &rows,
     )?;
     report::write_json(

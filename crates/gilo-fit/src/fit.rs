@@ -10,6 +10,7 @@ use crate::adam::{Adam, AdamConfig, ParamGroup, Schedule};
 use crate::density;
 use crate::init::initial_mixture;
 use crate::loss::{ImageShape, LossKind, Mask, loss};
+use crate::merge::{RunnallsOptions, Target, reduce_runnalls};
 use crate::params::{Group, MixtureGrad, Params};
 use crate::report::HistoryPoint;
 use crate::slice::{slice_backward, slice_forward};
@@ -67,6 +68,9 @@ pub struct FitConfig {
     pub grow_fraction: f64,
     /// Prune lobes whose |weight| falls below this fraction of the largest.
     pub prune_relative: f64,
+    /// Merge pairs (Runnalls, over k-nearest-neighbour candidates) whose merge cost is at most
+    /// this fraction of the total |mass|; 0 disables merging.
+    pub merge_relative: f64,
     /// Write a checkpoint every this many iterations (0: never, except on interrupt).
     pub checkpoint_every: usize,
 }
@@ -86,6 +90,7 @@ impl Default for FitConfig {
             densify_every: 100,
             grow_fraction: 0.5,
             prune_relative: 1e-4,
+            merge_relative: 1e-4,
             checkpoint_every: 200,
         }
     }
@@ -262,7 +267,10 @@ impl<'a> Fitter<'a> {
 
     /// The reference image of slice `k`.
     pub fn slice_reference(&self, k: usize) -> Result<Image> {
-        self.slices.get(k).map(|p| p.slice.reference.clone()).ok_or_else(|| GiloError::InvalidArgument(format!("no slice {k}")))
+        self.slices
+            .get(k)
+            .map(|p| p.slice.reference.clone())
+            .ok_or_else(|| GiloError::InvalidArgument(format!("no slice {k}")))
     }
 
     /// PSNR (dB) of the tone-mapped render against the tone-mapped references, over all slices
@@ -306,7 +314,7 @@ impl<'a> Fitter<'a> {
             let it = self.state.iteration;
             let cfg = self.state.config.clone();
             let mut psnr = None;
-            if it % cfg.densify_every == 0 || it == cfg.iterations {
+            if it.is_multiple_of(cfg.densify_every) || it == cfg.iterations {
                 let value = self.psnr()?;
                 psnr = Some(value);
                 last_psnr = psnr;
@@ -319,10 +327,15 @@ impl<'a> Fitter<'a> {
                     self.densify_and_prune()?;
                 }
             }
-            self.state.history.push(HistoryPoint { iteration: it, loss: loss_value, psnr, lobes: self.state.params.len() });
+            self.state.history.push(HistoryPoint {
+                iteration: it,
+                loss: loss_value,
+                psnr,
+                lobes: self.state.params.len(),
+            });
             self.state.rng = rng.state();
             if cfg.checkpoint_every > 0
-                && it % cfg.checkpoint_every == 0
+                && it.is_multiple_of(cfg.checkpoint_every)
                 && let Some(path) = checkpoint
             {
                 self.write_checkpoint(path)?;
@@ -362,10 +375,14 @@ impl<'a> Fitter<'a> {
         slice_loss_and_grad(params, p, &self.state.config).map(|(v, g, _)| (v, g))
     }
 
-    /// Prunes negligible lobes, then splits the lobes with the largest accumulated mean gradient:
-    /// enough to replace the pruned ones under a fixed budget, or a growth step under a target.
+    /// Merges near-duplicate lobes, prunes negligible ones, then splits the lobes with the
+    /// largest accumulated mean gradient: enough to refill a fixed budget, or a growth step under
+    /// a target. Surviving lobes keep their optimiser moments; new ones start from zero.
     fn densify_and_prune(&mut self) -> Result<()> {
         let cfg = self.state.config.clone();
+        if cfg.merge_relative > 0.0 {
+            self.merge_near_duplicates(cfg.merge_relative)?;
+        }
         let m = self.state.params.to_mixture()?;
         let largest = m.weights().iter().fold(0.0f64, |a, w| a.max(w.abs()));
         let mut keep = vec![true; m.len()];
@@ -374,8 +391,8 @@ impl<'a> Fitter<'a> {
         }
         if keep.iter().any(|k| !k) && keep.iter().any(|k| *k) {
             self.state.adam.retain_lobes(&keep, &mut self.state.params.data)?;
-            self.state.params = Params { data: std::mem::take(&mut self.state.params.data), ..self.state.params.clone() };
-            self.state.grad_accum = self.state.grad_accum.iter().zip(&keep).filter(|(_, k)| **k).map(|(g, _)| *g).collect();
+            self.state.grad_accum =
+                self.state.grad_accum.iter().zip(&keep).filter(|(_, k)| **k).map(|(g, _)| *g).collect();
         }
         let n = self.state.params.len();
         let room = cfg.max_lobes().saturating_sub(n);
@@ -406,6 +423,36 @@ impl<'a> Fitter<'a> {
         Ok(())
     }
 
+    /// Runnalls reduction with a cost threshold of `relative × Σ|w|`: every cluster of more than
+    /// one lobe is replaced by its moment-matched merge.
+    fn merge_near_duplicates(&mut self, relative: f64) -> Result<()> {
+        let m = self.state.params.to_mixture()?;
+        let total: f64 = m.weights().iter().map(|w| w.abs()).sum();
+        let red = reduce_runnalls(&m, Target::MaxCost(relative * total), &RunnallsOptions::default())?;
+        let mut members = vec![0usize; red.mixture.len()];
+        for &a in &red.assignment {
+            members[a] += 1;
+        }
+        if members.iter().all(|&k| k == 1) {
+            return Ok(());
+        }
+        let keep: Vec<bool> = red.assignment.iter().map(|&a| members[a] == 1).collect();
+        let mut merged = Mixture::new(m.dim(), m.channels())?;
+        for (k, _) in members.iter().enumerate().filter(|(_, n)| **n > 1) {
+            let l = red.mixture.lobe(k);
+            merged.push(l.weight, l.mean, l.cov)?;
+        }
+        tracing::debug!(
+            merged = keep.iter().filter(|k| !**k).count(),
+            into = merged.len(),
+            "merged near-duplicate lobes"
+        );
+        self.state.adam.retain_lobes(&keep, &mut self.state.params.data)?;
+        self.state.adam.append_lobes(&Params::from_mixture(&merged)?.data, &mut self.state.params.data)?;
+        self.state.grad_accum = vec![0.0; self.state.params.len()];
+        Ok(())
+    }
+
     /// Writes the state atomically.
     pub fn write_checkpoint(&self, path: &Path) -> Result<()> {
         let located = |e: std::io::Error| GiloError::Io(e).in_file(path);
@@ -428,7 +475,8 @@ fn slice_loss_and_grad(params: &Params, p: &Prepared, cfg: &FitConfig) -> Result
     let (sliced, cache) = slice_forward(&m, &p.slice.spec)?;
     let rendered = render_mixture(&sliced, &p.options)?;
     let reference = &p.slice.reference;
-    let shape = ImageShape { width: reference.width as usize, height: reference.height as usize, channels: reference.channels };
+    let shape =
+        ImageShape { width: reference.width as usize, height: reference.height as usize, channels: reference.channels };
     let pred = cfg.tone.map(&rendered.data);
     let kind = LossKind::L1DSsim { lambda: cfg.dssim_lambda, ssim: Default::default() };
     let out = loss(&kind, shape, &pred, &p.target, p.slice.mask.as_deref().map(Mask::F32))?;

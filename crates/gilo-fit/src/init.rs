@@ -45,7 +45,8 @@ fn energy_outlier(img: &gilo_raster::image::Image) -> Option<usize> {
     let c = img.channels;
     let lum: Vec<f64> = img.data.chunks_exact(c).map(|p| p.iter().map(|&v| v as f64).sum::<f64>() / c as f64).collect();
     let mean = lum.iter().sum::<f64>() / lum.len().max(1) as f64;
-    let (best, peak) = lum.iter().enumerate().fold((0, f64::NEG_INFINITY), |b, (i, &v)| if v > b.1 { (i, v) } else { b });
+    let (best, peak) =
+        lum.iter().enumerate().fold((0, f64::NEG_INFINITY), |b, (i, &v)| if v > b.1 { (i, v) } else { b });
     (mean > 0.0 && peak > PEAK_RATIO * mean).then_some(best)
 }
 
@@ -62,12 +63,14 @@ pub fn initial_mixture(slicer: &dyn Slicer, n: usize, tone: Tone, rng: &mut Rng)
     let mut peaks_seeded = std::collections::HashSet::new();
     for _ in 0..n {
         let k = rng.below(slicer.count());
-        if !cdfs.contains_key(&k) {
-            let s = slicer.slice(k)?;
-            let cdf = pixel_cdf(&s.reference.data, c, tone);
-            cdfs.insert(k, (s, cdf));
-        }
-        let (s, cdf) = &cdfs[&k];
+        let (s, cdf) = match cdfs.entry(k) {
+            std::collections::hash_map::Entry::Occupied(e) => &*e.into_mut(),
+            std::collections::hash_map::Entry::Vacant(e) => {
+                let s = slicer.slice(k)?;
+                let cdf = pixel_cdf(&s.reference.data, c, tone);
+                &*e.insert((s, cdf))
+            }
+        };
         let total = cdf.last().copied().unwrap_or(0.0);
         let pick = rng.uniform(0.0, total);
         let (w, h) = (s.reference.width as usize, s.reference.height as usize);
@@ -94,7 +97,8 @@ pub fn initial_mixture(slicer: &dyn Slicer, n: usize, tone: Tone, rng: &mut Rng)
             cov[f * d + f] = spacing * spacing;
         }
         // The slice sees w·N(v; μk, Σkk) = w / √(2π spacing²) per fixed axis at its centre.
-        let fixed_peak: f64 = s.spec.fixed.iter().map(|&f| (2.0 * std::f64::consts::PI * cov[f * d + f]).sqrt()).product();
+        let fixed_peak: f64 =
+            s.spec.fixed.iter().map(|&f| (2.0 * std::f64::consts::PI * cov[f * d + f]).sqrt()).product();
         let weight: Vec<f64> = if peak.is_some() {
             // The mass of the 3×3 window: Σ v · hx hy.
             window_mean(&s.reference, px, py, 1, 1).iter().map(|&v| v * 9.0 * hx * hy * fixed_peak).collect()

@@ -2,14 +2,14 @@
 //! pipeline), with every backward pass written by hand and checked by finite differences.
 
 pub mod adam;
+pub mod density;
+pub mod fit;
+pub mod init;
 pub mod loss;
 pub mod merge;
 pub mod params;
+pub mod quality;
+pub mod report;
 pub mod slice;
-pub mod density;
-pub mod init;
 pub mod slicer;
 pub mod tone;
-pub mod report;
-pub mod fit;
-pub mod quality;

@@ -21,7 +21,8 @@ pub fn psnr_log1p(x: &Image, y: &Image) -> Result<f64> {
     same_shape(x, y)?;
     let t = |v: f32| (v.max(0.0) as f64).ln_1p();
     let peak = y.data.iter().fold(0.0f64, |p, &v| p.max(t(v)));
-    let mse = x.data.iter().zip(&y.data).map(|(&a, &b)| (t(a) - t(b)).powi(2)).sum::<f64>() / y.data.len().max(1) as f64;
+    let mse =
+        x.data.iter().zip(&y.data).map(|(&a, &b)| (t(a) - t(b)).powi(2)).sum::<f64>() / y.data.len().max(1) as f64;
     Ok(10.0 * (peak * peak / mse.max(1e-300)).log10())
 }
 
@@ -79,7 +80,8 @@ pub fn equal_float_baseline(image: &Image, floats: usize) -> Result<(Image, (u32
             let (x0, x1, fx) = coord(x, w, gw);
             for k in 0..c {
                 let s = |xx: usize, yy: usize| small[(yy * gw + xx) * c + k];
-                let v = (1.0 - fy) * ((1.0 - fx) * s(x0, y0) + fx * s(x1, y0)) + fy * ((1.0 - fx) * s(x0, y1) + fx * s(x1, y1));
+                let v = (1.0 - fy) * ((1.0 - fx) * s(x0, y0) + fx * s(x1, y0))
+                    + fy * ((1.0 - fx) * s(x0, y1) + fx * s(x1, y1));
                 out[(y * w + x) * c + k] = v as f32;
             }
         }
@@ -149,7 +151,10 @@ pub fn compact_lobe_near_peak(image: &Image, m: &gilo_core::Mixture, max_sigma_p
     let (w, h) = (image.width as f64, image.height as f64);
     let (px, py) = ((p % image.width as usize) as f64 + 0.5, (p / image.width as usize) as f64 + 0.5);
     m.lobes()
-        .filter(|l| (l.cov[0] * w * w).sqrt().max((l.cov[3] * h * h).sqrt()) <= max_sigma_px && l.weight.iter().any(|x| *x > 0.0))
+        .filter(|l| {
+            (l.cov[0] * w * w).sqrt().max((l.cov[3] * h * h).sqrt()) <= max_sigma_px
+                && l.weight.iter().any(|x| *x > 0.0)
+        })
         .map(|l| ((l.mean[0] * w - px).powi(2) + (l.mean[1] * h - py).powi(2)).sqrt())
         .min_by(f64::total_cmp)
 }

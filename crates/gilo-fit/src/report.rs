@@ -92,7 +92,13 @@ pub fn write_json(path: &Path, report: &impl Serialize) -> Result<()> {
 
 /// Writes an HTML page (atomically) with a title, figures (SVG markup), images (paths relative
 /// to the page) and a table of `(name, value)` rows.
-pub fn write_html(path: &Path, title: &str, figures: &[String], images: &[(&str, &str)], rows: &[(String, String)]) -> Result<()> {
+pub fn write_html(
+    path: &Path,
+    title: &str,
+    figures: &[String],
+    images: &[(&str, &str)],
+    rows: &[(String, String)],
+) -> Result<()> {
     let located = |e: std::io::Error| GiloError::Io(e).in_file(path);
     let mut f = AtomicFile::create(path).map_err(located)?;
     let mut html = format!(

@@ -175,16 +175,19 @@ pub fn slice_backward(m: &Mixture, cache: &SliceCache, upstream: &MixtureGrad) -
     }
     let mut g = MixtureGrad::zeros(n, d, ch);
     for (i, lobe) in m.lobes().enumerate() {
-        let (gw, gmu, gcov) =
-            (&upstream.weight[i * ch..(i + 1) * ch], &upstream.mean[i * f..(i + 1) * f], &upstream.cov[i * f * f..(i + 1) * f * f]);
+        let (gw, gmu, gcov) = (
+            &upstream.weight[i * ch..(i + 1) * ch],
+            &upstream.mean[i * f..(i + 1) * f],
+            &upstream.cov[i * f * f..(i + 1) * f * f],
+        );
         let dens = cache.density[i];
         let a = &cache.a[i * k..(i + 1) * k];
         let delta = &cache.delta[i * k..(i + 1) * k];
         let b = &cache.b[i * f * k..(i + 1) * f * k];
         let ti = &cache.t_inv[i * k * k..(i + 1) * k * k];
         let g_n: f64 = gw.iter().zip(lobe.weight).map(|(x, y)| x * y).sum();
-        for c in 0..ch {
-            g.weight[i * ch + c] = gw[c] * dens;
+        for (o, x) in g.weight[i * ch..(i + 1) * ch].iter_mut().zip(gw) {
+            *o = x * dens;
         }
         let glog = g_n * dens;
         let gd = &mut g.cov[i * d * d..(i + 1) * d * d];
@@ -220,9 +223,8 @@ pub fn slice_backward(m: &Mixture, cache: &SliceCache, upstream: &MixtureGrad) -
         for (p, &kp) in spec.fixed.iter().enumerate() {
             for (q, &kq) in spec.fixed.iter().enumerate() {
                 let logn = glog * 0.5 * (a[p] * a[q] - ti[p * k + q]);
-                let btgb: f64 = (0..f)
-                    .map(|r| b[r * k + p] * (0..f).map(|c| gcov[r * f + c] * b[c * k + q]).sum::<f64>())
-                    .sum();
+                let btgb: f64 =
+                    (0..f).map(|r| b[r * k + p] * (0..f).map(|c| gcov[r * f + c] * b[c * k + q]).sum::<f64>()).sum();
                 let mean_term = -0.5 * (bt_gmu[p] * delta_ti[q] + bt_gmu[q] * delta_ti[p]);
                 gd[kp * d + kq] += logn + btgb + mean_term;
             }

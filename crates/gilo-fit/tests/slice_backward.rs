@@ -69,12 +69,12 @@ fn check(m: &Mixture, spec: &SliceSpec, rng: &mut Rng) {
     assert!(probe.value(&sliced).is_finite());
     let h = 1e-6;
     let mut worst: f64 = 0.0;
-    for e in 0..params.data.len() {
+    for (e, a) in analytic.iter().enumerate() {
         let (mut plus, mut minus) = (params.clone(), params.clone());
         plus.data[e] += h;
         minus.data[e] -= h;
         let numeric = (f(&plus) - f(&minus)) / (2.0 * h);
-        let err = (numeric - analytic[e]).abs() / (1.0 + numeric.abs());
+        let err = (numeric - a).abs() / (1.0 + numeric.abs());
         worst = worst.max(err);
     }
     assert!(worst < 1e-6, "spec {spec:?}: worst FD error {worst:e}");
@@ -110,7 +110,13 @@ fn forward_matches_core_conditioning() {
     let m = random_mixture(&mut rng, 4, 3, 1);
     let (ours, _) = slice_forward(&m, &SliceSpec::condition(3, &[2], &[0.3]).unwrap()).unwrap();
     let core = gilo_core::ops::condition_on(&m, &[2], &[0.3]).unwrap();
-    for (a, b) in ours.weights().iter().chain(ours.means()).chain(ours.covs()).zip(core.weights().iter().chain(core.means()).chain(core.covs())) {
+    for (a, b) in ours
+        .weights()
+        .iter()
+        .chain(ours.means())
+        .chain(ours.covs())
+        .zip(core.weights().iter().chain(core.means()).chain(core.covs()))
+    {
         assert!((a - b).abs() < 1e-12 * (1.0 + b.abs()));
     }
 }

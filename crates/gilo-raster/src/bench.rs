@@ -23,6 +23,11 @@ pub const OPS_PER_EVAL_RGB: f64 = 43.0;
 /// The benchmark mixture: `n` RGB lobes uniform on [0,1]², world σ ∈ [0.5, 4]/512 per axis,
 /// random orientation, weights in [0.2, 1] (so lobes are 0.5–4 px at 512² and 2–16 px at 2048²).
 pub fn bench_mixture(n: usize, seed: u64) -> Result<Mixture> {
+    bench_mixture_sigma(n, seed, 0.5 / 512.0, 4.0 / 512.0)
+}
+
+/// As [`bench_mixture`] with world σ per axis uniform in `[smin, smax]`.
+pub fn bench_mixture_sigma(n: usize, seed: u64, smin: f64, smax: f64) -> Result<Mixture> {
     let mut s = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;
     let mut next = move || {
         s ^= s << 13;
@@ -34,7 +39,7 @@ pub fn bench_mixture(n: usize, seed: u64) -> Result<Mixture> {
     for _ in 0..n {
         let w = [0.2 + 0.8 * next(), 0.2 + 0.8 * next(), 0.2 + 0.8 * next()];
         let mean = [next(), next()];
-        let (a, b) = ((0.5 + 3.5 * next()) / 512.0, (0.5 + 3.5 * next()) / 512.0);
+        let (a, b) = (smin + (smax - smin) * next(), smin + (smax - smin) * next());
         let t = std::f64::consts::PI * next();
         let (c, sn) = (t.cos(), t.sin());
         let xx = c * c * a * a + sn * sn * b * b;

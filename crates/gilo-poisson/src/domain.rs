@@ -1,0 +1,318 @@
+//! 2D domains bounded by polylines, with the boundary parameter `z`.
+//!
+//! # Geometry
+//! A domain is a list of polylines ("curves"), each closed (the last point joins the first) or
+//! open. The **interior** is the even–odd interior of the closed curves: a point is inside when a
+//! ray from it crosses the closed curves an odd number of times, so a closed curve inside another
+//! is a hole (an internal occluder). Open curves are slits: they bound the domain (walks stop on
+//! them, with values `g(z)` on them) but do not change which points are inside.
+//!
+//! # Boundary parameter
+//! `z ∈ [0, 1)` is the arc length over all curves in file order (the closing segment of a closed
+//! curve included), divided by the total length `L`: curve `c` covers
+//! `[S_c/L, (S_c + L_c)/L)` with `S_c = Σ_{c' < c} L_{c'}`. On a single closed curve `z` is
+//! periodic: `z → 1` approaches the point at `z = 0`.
+//!
+//! # JSON format
+//! ```json
+//! {"curves": [{"points": [[x, y], ...], "closed": true}, ...]}
+//! ```
+//! `closed` defaults to `false`. Each curve needs at least 2 points (3 if closed), finite
+//! coordinates and no zero-length segment; a closed curve whose last point repeats its first
+//! has that duplicate dropped. At least one curve must be closed (else the interior is empty).
+//! Unknown fields are errors. Errors name the file, the curve and the point.
+
+use crate::bvh::{Seg, SegmentBvh};
+use crate::grid::PixelGrid;
+use gilo_core::{GiloError, Result};
+use gilo_raster::image::Image;
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+/// One polyline of a domain boundary.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Curve {
+    /// Vertices `[x, y]` in order.
+    pub points: Vec<[f64; 2]>,
+    /// Whether the last point joins the first.
+    #[serde(default)]
+    pub closed: bool,
+}
+
+#[derive(Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct DomainFile {
+    curves: Vec<Curve>,
+}
+
+/// Arc-length bookkeeping of one boundary segment.
+#[derive(Debug, Clone, Copy)]
+struct SegInfo {
+    a: [f64; 2],
+    b: [f64; 2],
+    /// Arc length at `a`, from the start of the first curve.
+    s0: f64,
+    len: f64,
+    /// Arc length at `b`, canonical: the curve's start for the closing segment of a closed curve.
+    end_s: f64,
+    curve: u32,
+}
+
+/// The closest boundary point to a query point.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BoundaryPoint {
+    /// Euclidean distance from the query point.
+    pub distance: f64,
+    /// Boundary parameter of the closest point, in `[0, 1)`.
+    pub z: f64,
+    /// The closest point itself.
+    pub point: [f64; 2],
+    /// Index of the curve it lies on.
+    pub curve: usize,
+}
+
+/// A validated domain with its segment hierarchy; see the [module docs](self).
+#[derive(Debug, Clone)]
+pub struct Domain {
+    curves: Vec<Curve>,
+    segs: Vec<SegInfo>,
+    bvh: SegmentBvh,
+    total_length: f64,
+    bbox: [f64; 4],
+}
+
+impl Domain {
+    /// A domain from curves, validated as described in the [module docs](self).
+    pub fn new(curves: Vec<Curve>) -> Result<Self> {
+        let curves = normalise(curves).map_err(GiloError::InvalidArgument)?;
+        Ok(Self::build(curves))
+    }
+
+    /// Parses the JSON format of the [module docs](self).
+    pub fn from_json_str(text: &str) -> Result<Self> {
+        let file: DomainFile =
+            serde_json::from_str(text).map_err(|e| GiloError::Format(format!("invalid domain JSON: {e}")))?;
+        let curves = normalise(file.curves).map_err(GiloError::Format)?;
+        Ok(Self::build(curves))
+    }
+
+    /// Reads a domain JSON file; errors name the file.
+    pub fn from_file(path: &Path) -> Result<Self> {
+        let text = std::fs::read_to_string(path).map_err(|e| GiloError::Io(e).in_file(path))?;
+        Self::from_json_str(&text).map_err(|e| e.in_file(path))
+    }
+
+    /// A built-in domain by name: `disk`, `square`, `occluder`, `open-curve` or `star`
+    /// (see [`Domain::BUILTINS`]).
+    pub fn builtin(name: &str) -> Result<Self> {
+        let curves = crate::shapes::builtin(name).ok_or_else(|| {
+            GiloError::InvalidArgument(format!("unknown built-in domain {name:?} (one of {:?})", Self::BUILTINS))
+        })?;
+        Self::new(curves)
+    }
+
+    /// Names accepted by [`Domain::builtin`].
+    pub const BUILTINS: [&'static str; 5] = crate::shapes::NAMES;
+
+    /// A built-in name, else a JSON file path (the CLI's `--domain D`).
+    pub fn load(spec: &str) -> Result<Self> {
+        if Self::BUILTINS.contains(&spec) { Self::builtin(spec) } else { Self::from_file(Path::new(spec)) }
+    }
+
+    /// The JSON text of this domain (the format of the [module docs](self)).
+    pub fn to_json(&self) -> String {
+        serde_json::to_string(&DomainFile { curves: self.curves.clone() }).unwrap_or_default()
+    }
+
+    fn build(curves: Vec<Curve>) -> Self {
+        let mut segs = Vec::new();
+        let mut s = 0.0;
+        for (c, curve) in curves.iter().enumerate() {
+            let n = curve.points.len();
+            let start = s;
+            let count = if curve.closed { n } else { n - 1 };
+            for k in 0..count {
+                let (a, b) = (curve.points[k], curve.points[(k + 1) % n]);
+                let len = (b[0] - a[0]).hypot(b[1] - a[1]);
+                let end_s = if k + 1 == n { start } else { s + len };
+                segs.push(SegInfo { a, b, s0: s, len, end_s, curve: c as u32 });
+                s += len;
+            }
+        }
+        let mut bbox = [f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY];
+        for p in curves.iter().flat_map(|c| &c.points) {
+            bbox = [bbox[0].min(p[0]), bbox[1].min(p[1]), bbox[2].max(p[0]), bbox[3].max(p[1])];
+        }
+        let bvh = SegmentBvh::build(segs.iter().map(|s| Seg::new(s.a, s.b)).collect());
+        Self { curves, segs, bvh, total_length: s, bbox }
+    }
+
+    /// The curves, after validation (closing duplicates dropped).
+    pub fn curves(&self) -> &[Curve] {
+        &self.curves
+    }
+
+    /// Total boundary length `L = Σ_c L_c`.
+    pub fn total_length(&self) -> f64 {
+        self.total_length
+    }
+
+    /// Number of boundary segments.
+    pub fn segment_count(&self) -> usize {
+        self.segs.len()
+    }
+
+    /// `(x0, y0, x1, y1)`, the bounding box of all curve points.
+    pub fn bbox(&self) -> [f64; 4] {
+        self.bbox
+    }
+
+    /// Length of the bbox diagonal `√((x1 − x0)² + (y1 − y0)²)`.
+    pub fn diagonal(&self) -> f64 {
+        (self.bbox[2] - self.bbox[0]).hypot(self.bbox[3] - self.bbox[1])
+    }
+
+    /// Whether `z` is periodic over the whole boundary: exactly one curve, and it is closed.
+    pub fn is_periodic(&self) -> bool {
+        self.curves.len() == 1 && self.curves[0].closed
+    }
+
+    /// The boundary point at parameter `z` (taken modulo 1): arc length `s = (z mod 1)·L`.
+    pub fn point_at(&self, z: f64) -> [f64; 2] {
+        let s = z.rem_euclid(1.0) * self.total_length;
+        let k = self.segs.partition_point(|seg| seg.s0 <= s).saturating_sub(1);
+        let seg = &self.segs[k];
+        let t = ((s - seg.s0) / seg.len).clamp(0.0, 1.0);
+        [seg.a[0] + t * (seg.b[0] - seg.a[0]), seg.a[1] + t * (seg.b[1] - seg.a[1])]
+    }
+
+    /// `z = (s0 + t·len)/L` of the point at fraction `t` of segment `k`; the end of a closed
+    /// curve maps to its start, and the result lies in `[0, 1)`.
+    fn z_on(&self, k: usize, t: f64) -> f64 {
+        let seg = &self.segs[k];
+        let s = if t >= 1.0 { seg.end_s } else { seg.s0 + t * seg.len };
+        (s / self.total_length).clamp(0.0, 1.0 - f64::EPSILON)
+    }
+
+    /// `(distance, z)` of the closest boundary point to `p` (BVH over segments).
+    pub fn closest(&self, p: [f64; 2]) -> (f64, f64) {
+        let b = self.closest_point(p);
+        (b.distance, b.z)
+    }
+
+    /// The closest boundary point to `p`, with its distance, `z` and curve.
+    pub fn closest_point(&self, p: [f64; 2]) -> BoundaryPoint {
+        self.boundary_point(self.bvh.closest(p))
+    }
+
+    /// The closest boundary point to `p` given that one lies within `bound` (a hint that prunes
+    /// the search; falls back to the full search if none is found within it).
+    pub fn closest_point_within(&self, p: [f64; 2], bound: f64) -> BoundaryPoint {
+        match self.bvh.closest_within(p, bound * bound) {
+            Some(hit) => self.boundary_point(hit),
+            None => self.closest_point(p),
+        }
+    }
+
+    fn boundary_point(&self, hit: crate::bvh::Hit) -> BoundaryPoint {
+        let seg = &self.segs[hit.seg];
+        let point = [seg.a[0] + hit.t * (seg.b[0] - seg.a[0]), seg.a[1] + hit.t * (seg.b[1] - seg.a[1])];
+        BoundaryPoint { distance: hit.dist2.sqrt(), z: self.z_on(hit.seg, hit.t), point, curve: seg.curve as usize }
+    }
+
+    /// The closest boundary point by testing every segment (`O(n)`, for tests and checks).
+    pub fn closest_brute_force(&self, p: [f64; 2]) -> BoundaryPoint {
+        let mut best = crate::bvh::Hit { dist2: f64::INFINITY, seg: 0, t: 0.0 };
+        for (k, s) in self.segs.iter().enumerate() {
+            let (d2, t) = Seg::new(s.a, s.b).closest(p);
+            if d2 < best.dist2 {
+                best = crate::bvh::Hit { dist2: d2, seg: k, t };
+            }
+        }
+        self.boundary_point(best)
+    }
+
+    /// x-coordinates where the closed curves cross the horizontal line at height `y`.
+    ///
+    /// Segment `(a, b)` crosses when `(a_y > y) ≠ (b_y > y)`, at
+    /// `x = a_x + (y − a_y)(b_x − a_x)/(b_y − a_y)`; the half-open rule counts a vertex once.
+    fn crossings(&self, y: f64, out: &mut Vec<f64>) {
+        out.clear();
+        for s in &self.segs {
+            if self.curves[s.curve as usize].closed && ((s.a[1] > y) != (s.b[1] > y)) {
+                out.push(s.a[0] + (y - s.a[1]) * (s.b[0] - s.a[0]) / (s.b[1] - s.a[1]));
+            }
+        }
+    }
+
+    /// Even–odd interior test: `p` is inside when an odd number of closed-curve crossings of
+    /// its horizontal line lie at `x > p_x`.
+    pub fn contains(&self, p: [f64; 2]) -> bool {
+        let mut xs = Vec::new();
+        self.crossings(p[1], &mut xs);
+        xs.iter().filter(|&&x| x > p[0]).count() % 2 == 1
+    }
+
+    /// Interior flags of the pixel centres of `grid` (flat index `j·W + i`), by scanlines with
+    /// the same crossing rule as [`Domain::contains`].
+    pub fn interior(&self, grid: &PixelGrid) -> Vec<bool> {
+        let mut inside = vec![false; grid.len()];
+        let mut xs = Vec::new();
+        for (j, row) in inside.chunks_mut(grid.width as usize).enumerate() {
+            let y = grid.centre(0, j as u32)[1];
+            self.crossings(y, &mut xs);
+            xs.sort_by(f64::total_cmp);
+            for (i, v) in row.iter_mut().enumerate() {
+                let x = grid.centre(i as u32, j as u32)[0];
+                let right = xs.len() - xs.partition_point(|&c| c <= x);
+                *v = right % 2 == 1;
+            }
+        }
+        inside
+    }
+
+    /// The pixel grid `W×H` over this domain's bbox.
+    pub fn grid(&self, width: u32, height: u32) -> Result<PixelGrid> {
+        PixelGrid::new(width, height, self.bbox)
+    }
+
+    /// The interior mask as a W×H×1 image over the bbox: 1 inside, 0 outside.
+    pub fn mask_image(&self, width: u32, height: u32) -> Result<Image> {
+        let grid = self.grid(width, height)?;
+        let data = self.interior(&grid).into_iter().map(|b| if b { 1.0 } else { 0.0 }).collect();
+        Image::from_data(width, height, 1, data)
+    }
+}
+
+/// Validates curves and drops a closing duplicate point; the message names curve and point.
+fn normalise(mut curves: Vec<Curve>) -> std::result::Result<Vec<Curve>, String> {
+    if curves.is_empty() {
+        return Err("a domain needs at least one curve".into());
+    }
+    for (c, curve) in curves.iter_mut().enumerate() {
+        if let Some(k) = curve.points.iter().position(|p| !p[0].is_finite() || !p[1].is_finite()) {
+            return Err(format!("curve {c}, point {k}: coordinates must be finite, got {:?}", curve.points[k]));
+        }
+        if curve.closed && curve.points.len() > 1 && curve.points.first() == curve.points.last() {
+            curve.points.pop();
+        }
+        let need = if curve.closed { 3 } else { 2 };
+        if curve.points.len() < need {
+            let kind = if curve.closed { "closed" } else { "open" };
+            return Err(format!("curve {c}: a {kind} curve needs at least {need} points, got {}", curve.points.len()));
+        }
+        let n = curve.points.len();
+        let count = if curve.closed { n } else { n - 1 };
+        for k in 0..count {
+            let (a, b) = (curve.points[k], curve.points[(k + 1) % n]);
+            if a == b {
+                return Err(format!("curve {c}: zero-length segment from point {k} to point {}", (k + 1) % n));
+            }
+        }
+    }
+    if !curves.iter().any(|c| c.closed) {
+        return Err("a domain needs at least one closed curve (its interior is that of the closed curves)".into());
+    }
+    Ok(curves)
+}

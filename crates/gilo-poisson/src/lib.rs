@@ -1,0 +1,30 @@
+//! gilo-poisson: 2D Dirichlet problems for the Laplace equation, the reference side of the
+//! precomputed Poisson-kernel pipeline (paper §5.1).
+//!
+//! The harmonic function `u` on a domain Ω with boundary values `g` is
+//! `u(x) = ∫₀¹ P(x, z) g(z) dz`, where `z ∈ [0, 1)` is the normalised arc length of the boundary
+//! ([`domain`]) and `P` is the Poisson kernel (the density of the harmonic measure).
+//!
+//! * [`domain`]: polylines (closed or open), JSON files, built-ins, accelerated closest point,
+//!   even–odd interior test and interior masks.
+//! * [`grid`]: the pixel grid over a bounding box (the `gilo mix render` convention).
+//! * [`wos`]: Walk on Spheres (Muller 1956): the harmonic measure per pixel (the reference
+//!   [`reference::ReferenceVolume`]) and the Monte Carlo solver for a given `g`.
+//! * [`disk`]: the closed-form Poisson integral on the unit disk.
+//! * [`baselines`]: fixed-output-basis compressions of the reference at an equal number of floats
+//!   (Haar top-K, K 1D Gaussians per vertex; the paper's Fig. 9).
+
+pub mod baselines;
+mod bvh;
+pub mod disk;
+pub mod domain;
+pub mod grid;
+mod quadrature;
+pub mod reference;
+mod shapes;
+pub mod wos;
+
+pub use domain::{Curve, Domain};
+pub use grid::PixelGrid;
+pub use reference::ReferenceVolume;
+pub use wos::{WosOptions, WosStats};

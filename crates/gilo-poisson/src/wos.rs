@@ -1,0 +1,315 @@
+//! Walk on Spheres (Muller 1956) for the Dirichlet problem `Δu = 0` in Ω, `u = g` on ∂Ω.
+//!
+//! From `x₀`, a walk repeats `x_{k+1} = x_k + d(x_k)(cos α, sin α)` with `d` the distance to the
+//! boundary and `α ~ U[0, 2π)`, until `d(x_k) < ε` (the ε-shell); it then exits at the closest
+//! boundary point, with parameter `z`. The exit point is distributed by the harmonic measure of
+//! `x₀` (up to the `O(ε)` shell bias), so `u(x₀) = E[g(z)]` and the exit density in `z` is the
+//! Poisson kernel `P(x₀, z)`. A walk that reaches [`WosOptions::max_steps`] is stopped at its
+//! nearest boundary point and counted in [`WosStats::capped`].
+//!
+//! Both entry points, [`harmonic_measure`] and [`solve`], run the same walk function over the
+//! interior pixel centres in parallel. Pixel `p` draws from its own SplitMix64 stream seeded from
+//! `(seed, p)`, so results are bit-identical for any number of threads.
+
+use crate::domain::Domain;
+use crate::grid::PixelGrid;
+use crate::reference::ReferenceVolume;
+use gilo_core::synthetic::Rng;
+use gilo_core::{GiloError, Result};
+use gilo_raster::image::Image;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+use std::f64::consts::TAU;
+use std::time::Instant;
+
+/// Walk parameters.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct WosOptions {
+    /// ε-shell width: a walk stops when its distance to the boundary is below ε.
+    pub epsilon: f64,
+    /// Step cap per walk.
+    pub max_steps: u32,
+}
+
+impl WosOptions {
+    /// The defaults for a domain: `ε = 10⁻³ × bbox diagonal`, at most 10 000 steps.
+    pub fn for_domain(domain: &Domain) -> Self {
+        Self { epsilon: 1e-3 * domain.diagonal(), max_steps: 10_000 }
+    }
+
+    fn check(&self) -> Result<()> {
+        if !(self.epsilon.is_finite() && self.epsilon > 0.0) || self.max_steps == 0 {
+            return Err(GiloError::InvalidArgument(format!("WoS needs ε > 0 and max_steps ≥ 1, got {self:?}")));
+        }
+        Ok(())
+    }
+}
+
+/// Counts and timing of a WoS run.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct WosStats {
+    /// Walks run (interior pixels × walks per pixel).
+    pub walks: u64,
+    /// Total steps over all walks.
+    pub steps: u64,
+    /// Walks stopped by the step cap.
+    pub capped: u64,
+    /// Wall-clock seconds.
+    pub seconds: f64,
+    /// Interior pixels.
+    pub pixels: u64,
+}
+
+impl WosStats {
+    /// `walks / seconds`.
+    pub fn walks_per_second(&self) -> f64 {
+        self.walks as f64 / self.seconds.max(1e-12)
+    }
+
+    /// `steps / walks`.
+    pub fn steps_per_walk(&self) -> f64 {
+        self.steps as f64 / (self.walks as f64).max(1.0)
+    }
+}
+
+/// Where and how one walk ended.
+#[derive(Debug, Clone, Copy)]
+struct Exit {
+    z: f64,
+    steps: u32,
+    capped: bool,
+}
+
+/// One walk from `start`; see the [module docs](self).
+///
+/// After a step of radius `d` the nearest boundary point of the previous position lies within
+/// `2d` of the new one, which bounds (and prunes) the next closest-point query.
+fn walk(domain: &Domain, start: [f64; 2], opts: &WosOptions, rng: &mut Rng) -> Exit {
+    let mut x = start;
+    let mut b = domain.closest_point(x);
+    let mut steps = 0u32;
+    loop {
+        if b.distance < opts.epsilon {
+            return Exit { z: b.z, steps, capped: false };
+        }
+        if steps >= opts.max_steps {
+            return Exit { z: b.z, steps, capped: true };
+        }
+        let (s, c) = rng.uniform(0.0, TAU).sin_cos();
+        let r = b.distance;
+        x = [x[0] + r * c, x[1] + r * s];
+        b = domain.closest_point_within(x, 2.0 * r * (1.0 + 1e-12) + 1e-300);
+        steps += 1;
+    }
+}
+
+/// The random stream of pixel `index`: SplitMix64 seeded by mixing `seed` and `index`.
+fn pixel_stream(seed: u64, index: usize) -> Rng {
+    let a = Rng::new(seed).next_u64();
+    let b = Rng::new(index as u64 ^ 0xD1B5_4A32_D192_ED03).next_u64();
+    Rng::new(a ^ b.rotate_left(17))
+}
+
+/// Runs `walks` walks from each interior pixel centre, folding the exits of pixel `p` into an
+/// accumulator made by `init` with `record`; `None` for exterior pixels.
+fn run_pixels<A: Send>(
+    domain: &Domain,
+    grid: &PixelGrid,
+    walks: u32,
+    seed: u64,
+    opts: &WosOptions,
+    init: impl Fn() -> A + Sync,
+    record: impl Fn(&mut A, f64) + Sync,
+) -> Result<(Vec<Option<A>>, WosStats)> {
+    opts.check()?;
+    if walks == 0 {
+        return Err(GiloError::InvalidArgument("walks per pixel must be at least 1".into()));
+    }
+    let started = Instant::now();
+    let inside = domain.interior(grid);
+    let per_pixel: Vec<(Option<A>, u64, u64)> = (0..grid.len())
+        .into_par_iter()
+        .map(|p| {
+            if !inside[p] {
+                return (None, 0, 0);
+            }
+            let start = grid.centre_of(p);
+            let mut rng = pixel_stream(seed, p);
+            let mut acc = init();
+            let (mut steps, mut capped) = (0u64, 0u64);
+            for _ in 0..walks {
+                let e = walk(domain, start, opts, &mut rng);
+                record(&mut acc, e.z);
+                steps += u64::from(e.steps);
+                capped += u64::from(e.capped);
+            }
+            (Some(acc), steps, capped)
+        })
+        .collect();
+    let mut stats = WosStats::default();
+    let mut out = Vec::with_capacity(per_pixel.len());
+    for (acc, steps, capped) in per_pixel {
+        stats.pixels += u64::from(acc.is_some());
+        stats.steps += steps;
+        stats.capped += capped;
+        out.push(acc);
+    }
+    stats.walks = stats.pixels * u64::from(walks);
+    stats.seconds = started.elapsed().as_secs_f64();
+    if stats.capped > 0 {
+        tracing::warn!(capped = stats.capped, walks = stats.walks, "WoS walks hit the step cap of {}", opts.max_steps);
+    }
+    tracing::info!(
+        walks = stats.walks,
+        steps_per_walk = stats.steps_per_walk(),
+        walks_per_s = stats.walks_per_second(),
+        seconds = stats.seconds,
+        "WoS run done"
+    );
+    Ok((out, stats))
+}
+
+/// [`harmonic_measure_with`] with [`WosOptions::for_domain`].
+pub fn harmonic_measure(
+    domain: &Domain,
+    width: u32,
+    height: u32,
+    z_bins: usize,
+    walks_per_pixel: u32,
+    seed: u64,
+) -> Result<ReferenceVolume> {
+    harmonic_measure_with(domain, width, height, z_bins, walks_per_pixel, seed, &WosOptions::for_domain(domain))
+}
+
+/// The Poisson kernel on the W×H grid over the domain's bbox, binned in `z`.
+///
+/// For interior pixel `x` and bin `b` (`z ∈ [b/B, (b+1)/B)`), the density is
+/// `P_b(x) = n_b(x) / (N·Δz)` with `n_b` the number of the `N` walks that exit in bin `b` and
+/// `Δz = 1/B`, so `Σ_b P_b Δz = 1` and `u(x) ≈ Σ_b P_b(x) g(z_b) Δz`. Capped walks count at their
+/// nearest boundary point. Exterior pixels are 0.
+pub fn harmonic_measure_with(
+    domain: &Domain,
+    width: u32,
+    height: u32,
+    z_bins: usize,
+    walks_per_pixel: u32,
+    seed: u64,
+    opts: &WosOptions,
+) -> Result<ReferenceVolume> {
+    if z_bins == 0 {
+        return Err(GiloError::InvalidArgument("z_bins must be at least 1".into()));
+    }
+    let grid = domain.grid(width, height)?;
+    let bin = |z: f64| ((z * z_bins as f64) as usize).min(z_bins - 1);
+    let (hist, stats) = run_pixels(
+        domain,
+        &grid,
+        walks_per_pixel,
+        seed,
+        opts,
+        || vec![0u32; z_bins],
+        |h: &mut Vec<u32>, z| h[bin(z)] += 1,
+    )?;
+    let scale = z_bins as f64 / f64::from(walks_per_pixel);
+    let mut slices = vec![vec![0f32; grid.len()]; z_bins];
+    let mut mask = vec![0f32; grid.len()];
+    for (p, h) in hist.iter().enumerate() {
+        if let Some(h) = h {
+            mask[p] = 1.0;
+            for (b, &n) in h.iter().enumerate() {
+                slices[b][p] = (f64::from(n) * scale) as f32;
+            }
+        }
+    }
+    let slices = slices.into_iter().map(|d| Image::from_data(width, height, 1, d)).collect::<Result<Vec<_>>>()?;
+    Ok(ReferenceVolume {
+        width,
+        height,
+        z_bins,
+        bbox: grid.bbox,
+        slices,
+        mask,
+        walks: walks_per_pixel,
+        periodic: domain.is_periodic(),
+        seed,
+        options: *opts,
+        stats,
+    })
+}
+
+/// A Monte Carlo solution: the mean, its standard error and the run's statistics.
+#[derive(Debug, Clone)]
+pub struct WosSolution {
+    /// `u(x) ≈ (1/N) Σ_n g(z_n)`, W×H×1, 0 outside the domain.
+    pub image: Image,
+    /// Standard error `s/√N` with `s²` the unbiased sample variance, 0 outside.
+    pub std_error: Image,
+    /// Counts and timing.
+    pub stats: WosStats,
+}
+
+/// [`solve_with`] with [`WosOptions::for_domain`].
+pub fn solve(
+    domain: &Domain,
+    boundary: &(dyn Fn(f64) -> f64 + Sync),
+    width: u32,
+    height: u32,
+    walks_per_pixel: u32,
+    seed: u64,
+) -> Result<WosSolution> {
+    solve_with(domain, boundary, width, height, walks_per_pixel, seed, &WosOptions::for_domain(domain))
+}
+
+/// The WoS estimate `u(x) = (1/N) Σ_n g(z_n)` at every interior pixel centre (the Monte Carlo
+/// baseline), with Welford's running mean and variance. Non-finite `g` values are an error.
+pub fn solve_with(
+    domain: &Domain,
+    boundary: &(dyn Fn(f64) -> f64 + Sync),
+    width: u32,
+    height: u32,
+    walks_per_pixel: u32,
+    seed: u64,
+    opts: &WosOptions,
+) -> Result<WosSolution> {
+    let grid = domain.grid(width, height)?;
+    // (count, mean, M2, all finite)
+    let (acc, stats) = run_pixels(
+        domain,
+        &grid,
+        walks_per_pixel,
+        seed,
+        opts,
+        || (0u32, 0f64, 0f64, true),
+        |a: &mut (u32, f64, f64, bool), z| {
+            let v = boundary(z);
+            a.3 &= v.is_finite();
+            a.0 += 1;
+            let delta = v - a.1;
+            a.1 += delta / f64::from(a.0);
+            a.2 += delta * (v - a.1);
+        },
+    )?;
+    if acc.iter().flatten().any(|a| !a.3) {
+        return Err(GiloError::NonFinite("the boundary function returned a non-finite value".into()));
+    }
+    let n = f64::from(walks_per_pixel);
+    let mean: Vec<f32> = acc.iter().map(|a| a.map_or(0.0, |a| a.1 as f32)).collect();
+    let err: Vec<f32> = acc
+        .iter()
+        .map(|a| a.map_or(0.0, |a| if a.0 > 1 { (a.2 / (n - 1.0) / n).sqrt() as f32 } else { 0.0 }))
+        .collect();
+    Ok(WosSolution {
+        image: Image::from_data(width, height, 1, mean)?,
+        std_error: Image::from_data(width, height, 1, err)?,
+        stats,
+    })
+}
+
+/// A one-line throughput summary of `walks` walks from each of the W×H interior pixels of
+/// `domain` (for reports and benches): walks/s, steps/walk and seconds.
+pub fn bench_summary(domain: &Domain, width: u32, height: u32, walks: u32, seed: u64) -> Result<WosStats> {
+    let grid = domain.grid(width, height)?;
+    let opts = WosOptions::for_domain(domain);
+    let (_, stats) = run_pixels(domain, &grid, walks, seed, &opts, || (), |_, _| {})?;
+    Ok(stats)
+}

@@ -1,0 +1,155 @@
+//! Walk on Spheres against the disk's closed form, within Monte Carlo error; normalisation,
+//! determinism and the reference file.
+
+use gilo_poisson::disk::closed_form_at;
+use gilo_poisson::wos::{self, WosOptions};
+use gilo_poisson::{Domain, ReferenceVolume};
+use std::f64::consts::TAU;
+
+/// A smooth test boundary condition with a few harmonics and a bump.
+fn g(z: f64) -> f64 {
+    0.3 + (TAU * z).cos() + 0.5 * (2.0 * TAU * z).sin() + (-(z - 0.6f64).powi(2) / 0.005).exp()
+}
+
+/// `max |g'(z)| ≤ 2π + 2π + √(2/0.005)·e^{−½}` (harmonics plus the bump).
+const G1: f64 = 2.0 * TAU + 12.2;
+/// `max |g''(z)| ≤ (2π)² + ½(4π)² + 2/0.005`.
+const G2: f64 = 39.5 + 79.0 + 400.0;
+/// ε-shell used by the accuracy tests (small, so the O(ε) bias is far below the MC error).
+const EPS: f64 = 1e-4;
+
+/// Allowance for the ε-shell bias: the exit point moves by at most about `2ε` of arc length,
+/// and `dz = ds/2π` on the unit circle.
+fn shell_bias() -> f64 {
+    2.0 * EPS * G1 / TAU
+}
+
+#[test]
+fn wos_solve_matches_the_disk_closed_form() {
+    let disk = Domain::builtin("disk").unwrap();
+    let (w, h, n) = (8, 8, 20_000);
+    let opts = WosOptions { epsilon: EPS, ..WosOptions::for_domain(&disk) };
+    let sol = wos::solve_with(&disk, &g, w, h, n, 11, &opts).unwrap();
+    let grid = disk.grid(w, h).unwrap();
+    let (mut worst, mut checked) = (0.0f64, 0);
+    for p in 0..grid.len() {
+        let c = grid.centre_of(p);
+        if !disk.contains(c) {
+            assert_eq!(sol.image.data[p], 0.0);
+            continue;
+        }
+        let exact = closed_form_at(&g, c);
+        let err = (f64::from(sol.image.data[p]) - exact).abs();
+        let se = f64::from(sol.std_error.data[p]);
+        // 4σ of the mean, plus the ε-shell bias (exit within ε of the walk's last point).
+        assert!(err <= 4.0 * se + shell_bias(), "pixel {p} at {c:?}: |{} − {exact}| = {err}, σ = {se}", sol.image.data[p]);
+        worst = worst.max(err / se);
+        checked += 1;
+    }
+    assert_eq!(sol.stats.capped, 0);
+    eprintln!("disk solve: {checked} pixels, worst |err|/σ = {worst:.2}, {:.1} steps/walk", sol.stats.steps_per_walk());
+    assert!(checked > 40);
+}
+
+#[test]
+fn harmonic_measure_integrates_to_the_closed_form_and_to_one() {
+    let disk = Domain::builtin("disk").unwrap();
+    let (w, h, bins, n) = (12, 12, 64, 6000);
+    let opts = WosOptions { epsilon: EPS, ..WosOptions::for_domain(&disk) };
+    let r = wos::harmonic_measure_with(&disk, w, h, bins, n, 5, &opts).unwrap();
+    assert_eq!((r.slices.len(), r.z_bins, r.walks), (bins, bins, n));
+    assert!(r.periodic);
+    let u = r.integrate(&g);
+    let grid = r.grid();
+    let mut worst = 0.0f64;
+    for p in 0..grid.len() {
+        let col = r.column(p);
+        if r.mask[p] == 0.0 {
+            assert!(col.iter().all(|&v| v == 0.0) && u.data[p] == 0.0);
+            continue;
+        }
+        let mass: f64 = col.iter().map(|v| v * r.dz()).sum();
+        assert!((mass - 1.0).abs() < 1e-5, "pixel {p}: Σ P Δz = {mass}");
+        // Per-pixel MC standard error of Σ_b n_b g(z_b)/N from the histogram itself.
+        let gb: Vec<f64> = (0..bins).map(|b| g(r.z_of(b))).collect();
+        let mean: f64 = col.iter().zip(&gb).map(|(p, g)| p * r.dz() * g).sum();
+        let second: f64 = col.iter().zip(&gb).map(|(p, g)| p * r.dz() * g * g).sum();
+        let se = ((second - mean * mean).max(0.0) / f64::from(n - 1)).sqrt();
+        let exact = closed_form_at(&g, grid.centre_of(p));
+        let err = (f64::from(u.data[p]) - exact).abs();
+        // MC error, ε-shell bias, and the midpoint rule over bins of width 1/64.
+        let bin_err = G2 * r.dz() * r.dz() / 24.0;
+        assert!(err <= 4.0 * se + shell_bias() + bin_err, "pixel {p}: err {err}, σ {se}");
+        worst = worst.max(err / se);
+    }
+    eprintln!("disk harmonic measure: worst |err|/σ = {worst:.2}");
+}
+
+fn bits(r: &ReferenceVolume) -> Vec<u32> {
+    r.slices.iter().flat_map(|s| s.data.iter().map(|v| v.to_bits())).collect()
+}
+
+#[test]
+fn results_do_not_depend_on_the_thread_count() {
+    let star = Domain::builtin("star").unwrap();
+    let run = |threads: usize| {
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+        pool.install(|| {
+            let r = wos::harmonic_measure(&star, 10, 9, 16, 50, 99).unwrap();
+            let s = wos::solve(&star, &g, 10, 9, 50, 99).unwrap();
+            (bits(&r), s.image.data.iter().map(|v| v.to_bits()).collect::<Vec<_>>(), r.stats.steps, s.stats.steps)
+        })
+    };
+    let one = run(1);
+    assert_eq!(one, run(3));
+    let other_seed = wos::harmonic_measure(&star, 10, 9, 16, 50, 100).unwrap();
+    assert_ne!(one.0, bits(&other_seed));
+    // Both entry points run the same walks for the same seed, so their step counts agree.
+    assert_eq!(one.2, one.3);
+}
+
+#[test]
+fn step_cap_is_counted_and_still_normalised() {
+    let sq = Domain::builtin("square").unwrap();
+    let opts = WosOptions { epsilon: 1e-9, max_steps: 3 };
+    let r = wos::harmonic_measure_with(&sq, 6, 6, 8, 40, 1, &opts).unwrap();
+    assert!(r.stats.capped > 0 && r.stats.capped <= r.stats.walks);
+    let mass: f64 = r.column(14).iter().map(|v| v * r.dz()).sum();
+    assert!((mass - 1.0).abs() < 1e-6);
+    assert!(wos::harmonic_measure_with(&sq, 6, 6, 8, 40, 1, &WosOptions { epsilon: 0.0, max_steps: 3 }).is_err());
+    assert!(wos::harmonic_measure(&sq, 6, 6, 0, 40, 1).is_err());
+    assert!(wos::solve(&sq, &g, 6, 6, 0, 1).is_err());
+    assert!(wos::solve(&sq, &|_| f64::NAN, 6, 6, 2, 1).is_err());
+}
+
+#[test]
+fn reference_files_round_trip() {
+    let occ = Domain::builtin("occluder").unwrap();
+    let r = wos::harmonic_measure(&occ, 9, 7, 8, 20, 3).unwrap();
+    assert!(!r.periodic);
+    let dir = std::env::temp_dir().join(format!("gilo-poisson-ref-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("ref.safetensors");
+    r.save(&path).unwrap();
+    let back = ReferenceVolume::load(&path).unwrap();
+    assert_eq!(back, r);
+    std::fs::write(&path, b"not a file").unwrap();
+    let msg = ReferenceVolume::load(&path).unwrap_err().to_string();
+    assert!(msg.contains("ref.safetensors"), "{msg}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn open_curves_and_holes_absorb_walks() {
+    // On the slit domain, g = 1 on the slit (its z range) and 0 elsewhere: u is the harmonic
+    // measure of the slit, positive near it and below 1.
+    let d = Domain::builtin("open-curve").unwrap();
+    let lo = 8.0 / d.total_length();
+    let sol = wos::solve(&d, &move |z| if z >= lo { 1.0 } else { 0.0 }, 16, 16, 400, 2).unwrap();
+    let grid = d.grid(16, 16).unwrap();
+    let near = grid.centre_of(8 * 16 + 8); // (0.0625, 0.0625): just above the slit
+    assert!(near[1] > -0.1);
+    let v = sol.image.data[8 * 16 + 8];
+    assert!(v > 0.5 && v < 1.0, "{v}");
+    assert!(sol.image.data[16 + 1] < 0.2);
+}
