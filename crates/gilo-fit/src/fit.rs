@@ -54,6 +54,10 @@ pub struct FitConfig {
     pub tone: Tone,
     /// Weight λ of D-SSIM in `L1 + λ·D-SSIM`.
     pub dssim_lambda: f64,
+    /// With a tone curve, weight β of the linear energy anchor `β · mean|x̂ − x| / mean|x|`: an L1
+    /// term on linear values, so every pixel pulls with the same strength (a sun cannot swallow
+    /// the fit) but an energy overshoot that the log curve hides still costs.
+    pub linear_l1: f64,
     /// Mean learning rate, in units of the slice domain's diagonal.
     pub lr_mean: f64,
     /// Cholesky learning rate (log-diagonal and normalised off-diagonal, both unitless).
@@ -83,6 +87,7 @@ impl Default for FitConfig {
             seed: 1,
             tone: Tone::Linear,
             dssim_lambda: 0.2,
+            linear_l1: 0.25,
             lr_mean: 2e-3,
             lr_cholesky: 1e-2,
             lr_weight: 2e-2,
@@ -143,7 +148,7 @@ pub struct FitState {
     pub adam: Adam,
     /// Generator state.
     pub rng: u64,
-    /// Per-lobe accumulated ‖∂L/∂μ‖ since the last densification (the split criterion).
+    /// Per-lobe accumulated ‖Lᵀ ∂L/∂μ‖ since the last densification (the split criterion).
     pub grad_accum: Vec<f64>,
     /// Logged history.
     pub history: Vec<HistoryPoint>,
@@ -182,6 +187,8 @@ struct Prepared {
     slice: Slice,
     target: Vec<f32>,
     options: RenderOptions,
+    /// Mean |reference| (linear), the scale of the linear energy anchor.
+    mean_abs_reference: f64,
 }
 
 /// Fits a mixture to a [`Slicer`]'s slices.
@@ -242,7 +249,9 @@ impl<'a> Fitter<'a> {
                 options.backend = backend;
                 // Fit what a pixel integrates: lobes narrower than a pixel must not alias into spikes.
                 options.filter = gilo_raster::frame::Filter::Pixel;
-                Ok(Prepared { slice, target, options })
+                let mean_abs_reference = slice.reference.data.iter().map(|v| v.abs() as f64).sum::<f64>()
+                    / slice.reference.data.len().max(1) as f64;
+                Ok(Prepared { slice, target, options, mean_abs_reference })
             })
             .collect::<Result<Vec<_>>>()?;
         Ok(Self { slices, state, backend, _slicer: slicer })
@@ -469,7 +478,7 @@ impl<'a> Fitter<'a> {
 }
 
 /// The loss of one slice and its gradient by hand-written backward passes, in order: tone curve,
-/// loss, rasteriser, slice (conditioning), parameterisation. Also returns each lobe's ‖∂L/∂μ‖.
+/// loss, rasteriser, slice (conditioning), parameterisation. Also returns each lobe's split score.
 fn slice_loss_and_grad(params: &Params, p: &Prepared, cfg: &FitConfig) -> Result<(f64, Vec<f64>, Vec<f64>)> {
     let m = params.to_mixture()?;
     let (sliced, cache) = slice_forward(&m, &p.slice.spec)?;
@@ -479,14 +488,36 @@ fn slice_loss_and_grad(params: &Params, p: &Prepared, cfg: &FitConfig) -> Result
         ImageShape { width: reference.width as usize, height: reference.height as usize, channels: reference.channels };
     let pred = cfg.tone.map(&rendered.data);
     let kind = LossKind::L1DSsim { lambda: cfg.dssim_lambda, ssim: Default::default() };
-    let out = loss(&kind, shape, &pred, &p.target, p.slice.mask.as_deref().map(Mask::F32))?;
-    let dimg: Vec<f32> = out.grad.iter().zip(&rendered.data).map(|(g, &x)| g * cfg.tone.derivative(x)).collect();
+    let mask = p.slice.mask.as_deref().map(Mask::F32);
+    let out = loss(&kind, shape, &pred, &p.target, mask)?;
+    let mut value = out.value;
+    let mut dimg: Vec<f32> = out.grad.iter().zip(&rendered.data).map(|(g, &x)| g * cfg.tone.derivative(x)).collect();
+    if cfg.tone != Tone::Linear && cfg.linear_l1 > 0.0 {
+        let anchor = loss(&LossKind::L1, shape, &rendered.data, &reference.data, mask)?;
+        let scale = cfg.linear_l1 / p.mean_abs_reference.max(f64::MIN_POSITIVE);
+        value += scale * anchor.value;
+        for (d, g) in dimg.iter_mut().zip(&anchor.grad) {
+            *d += (scale * *g as f64) as f32;
+        }
+    }
     let dimg = Image::from_data(reference.width, reference.height, reference.channels, dimg)?;
     let lg = render_backward(&sliced, &p.options, &dimg)?;
     let upstream = MixtureGrad { weight: lg.weight, mean: lg.mean, cov: lg.cov };
     let g_mix = slice_backward(&m, &cache, &upstream)?;
-    let norms = g_mix.mean.chunks_exact(m.dim()).map(|g| g.iter().map(|x| x * x).sum::<f64>().sqrt()).collect();
-    Ok((out.value, params.backward(&g_mix), norms))
+    // Split score: the mean gradient in the lobe's own whitened frame, ‖Lᵀ ∂L/∂μ‖ (the loss change
+    // per one-σ move), so small bright lobes do not monopolise densification.
+    let d = m.dim();
+    let mut l = vec![0.0; d * d];
+    let norms = g_mix
+        .mean
+        .chunks_exact(d)
+        .enumerate()
+        .map(|(i, g)| {
+            params.cholesky(i, &mut l);
+            (0..d).map(|c| (c..d).map(|r| l[r * d + c] * g[r]).sum::<f64>().powi(2)).sum::<f64>().sqrt()
+        })
+        .collect();
+    Ok((value, params.backward(&g_mix), norms))
 }
 
 /// A fresh optimiser for `params`: one group per parameter kind, each decaying log-linearly to

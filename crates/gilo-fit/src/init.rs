@@ -11,7 +11,7 @@
 //!
 //! Peak seeding: when a slice's brightest pixel exceeds [`PEAK_RATIO`] times the slice's mean
 //! luminance (an energy outlier such as a sun), the first lobe seeded from that slice is a compact
-//! one-pixel lobe there holding the mass of its 3×3 window, so the outlier survives as a compact
+//! half-pixel lobe there holding the mass of its 3×3 window, so the outlier survives as a compact
 //! lobe instead of being left to a wide lobe the optimiser must shrink.
 
 use crate::slicer::Slicer;
@@ -79,9 +79,13 @@ pub fn initial_mixture(slicer: &dyn Slicer, n: usize, tone: Tone, rng: &mut Rng)
         let peak = if peaks_seeded.insert(k) { energy_outlier(&s.reference) } else { None };
         let p = peak.unwrap_or_else(|| cdf.partition_point(|&v| v < pick).min(cdf.len() - 1));
         let (px, py) = (p % w, p / w);
-        let sigma = match peak {
-            Some(_) => hx.max(hy),
-            None => (0.5 * ((x1 - x0) * (y1 - y0) / (n as f64 * std::f64::consts::PI)).sqrt()).max(hx.max(hy)),
+        // Peak seeds are half a pixel along each axis; the others isotropic in world units.
+        let (sx, sy) = match peak {
+            Some(_) => (0.5 * hx, 0.5 * hy),
+            None => {
+                let s = (0.5 * ((x1 - x0) * (y1 - y0) / (n as f64 * std::f64::consts::PI)).sqrt()).max(hx.max(hy));
+                (s, s)
+            }
         };
         mean.fill(0.0);
         cov.fill(0.0);
@@ -89,8 +93,8 @@ pub fn initial_mixture(slicer: &dyn Slicer, n: usize, tone: Tone, rng: &mut Rng)
         let jitter = if peak.is_some() { (0.5, 0.5) } else { (rng.uniform(0.25, 0.75), rng.uniform(0.25, 0.75)) };
         mean[ax] = x0 + (px as f64 + jitter.0) * hx;
         mean[ay] = y0 + (py as f64 + jitter.1) * hy;
-        cov[ax * d + ax] = sigma * sigma;
-        cov[ay * d + ay] = sigma * sigma;
+        cov[ax * d + ax] = sx * sx;
+        cov[ay * d + ay] = sy * sy;
         for (&f, &v) in s.spec.fixed.iter().zip(&s.spec.values) {
             let spacing = (bounds[f][1] - bounds[f][0]) / slicer.count() as f64;
             mean[f] = v;
@@ -103,8 +107,8 @@ pub fn initial_mixture(slicer: &dyn Slicer, n: usize, tone: Tone, rng: &mut Rng)
             // The mass of the 3×3 window: Σ v · hx hy.
             window_mean(&s.reference, px, py, 1, 1).iter().map(|&v| v * 9.0 * hx * hy * fixed_peak).collect()
         } else {
-            let window = window_mean(&s.reference, px, py, (sigma / hx).ceil() as usize, (sigma / hy).ceil() as usize);
-            window.iter().map(|&v| v * 2.0 * std::f64::consts::PI * sigma * sigma * fixed_peak).collect()
+            let window = window_mean(&s.reference, px, py, (sx / hx).ceil() as usize, (sy / hy).ceil() as usize);
+            window.iter().map(|&v| v * 2.0 * std::f64::consts::PI * sx * sy * fixed_peak).collect()
         };
         m.push(&weight, &mean, &cov)?;
     }

@@ -46,7 +46,7 @@ pub(crate) fn reduce(m: &Mixture, target: usize, opts: &GoldbergerOptions) -> Re
         }
     }
     let mixture = clusters.to_mixture(m, &(0..clusters.len()).collect::<Vec<_>>())?;
-    tracing::info!(from = m.len(), to = mixture.len(), iterations = iteration, "goldberger-roweis reduction");
+    tracing::debug!(from = m.len(), to = mixture.len(), iterations = iteration, "goldberger-roweis reduction");
     Ok(Reduction { mixture, assignment, merge_costs: Vec::new(), objective_history: history })
 }
 

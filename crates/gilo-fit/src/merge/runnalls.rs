@@ -191,6 +191,6 @@ pub(crate) fn reduce(m: &Mixture, target: Target, opts: &RunnallsOptions) -> Res
     }
     let assignment = (0..n).map(|i| slot[g.representative(i)]).collect();
     let mixture = g.set.to_mixture(m, &survivors)?;
-    tracing::info!(from = n, to = survivors.len(), merges = costs.len(), "runnalls reduction");
+    tracing::debug!(from = n, to = survivors.len(), merges = costs.len(), "runnalls reduction");
     Ok(Reduction { mixture, assignment, merge_costs: costs, objective_history: Vec::new() })
 }
