@@ -9,6 +9,7 @@ mod bench_raster;
 mod demo;
 mod fit;
 mod mix;
+mod poisson;
 mod render;
 
 use clap::{Parser, Subcommand};
@@ -31,6 +32,9 @@ enum Command {
     /// Fits mixtures to images and slice stacks.
     #[command(subcommand)]
     Fit(fit::FitCommand),
+    /// Precomputed Poisson kernels: reference, fit, solve, and the WoS baseline.
+    #[command(subcommand)]
+    Poisson(poisson::PoissonCommand),
     /// Measured speed summaries (ratios within one run).
     #[command(subcommand)]
     Bench(BenchCommand),
@@ -52,6 +56,7 @@ fn run(cli: Cli) -> Result<(), GiloError> {
     match cli.command {
         Command::Mix(cmd) => mix::run(cmd),
         Command::Fit(cmd) => fit::run(cmd),
+        Command::Poisson(cmd) => poisson::run(cmd),
         Command::Bench(BenchCommand::Core(a)) => bench_core::run(a),
         Command::Bench(BenchCommand::Fit(a)) => bench_fit::run(a),
         Command::Bench(BenchCommand::Raster(a)) => bench_raster::run(a),

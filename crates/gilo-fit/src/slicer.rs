@@ -74,11 +74,13 @@ impl Slicer for ImageSlicer {
     }
 }
 
-/// A stack of K 2D images over `[0, 1]²`; slice k sits at `z = (k + ½)/K` and is fitted through
-/// conditioning the 3D mixture at that z (MATH.md §3). This is the Poisson kernel's path.
+/// A stack of K 2D images over a world rectangle (default `[0, 1]²`); slice k sits at
+/// `z = (k + ½)/K` and is fitted through conditioning the 3D mixture at that z (MATH.md §3).
+/// This is the Poisson kernel's path.
 pub struct VolumeSlicer {
     slices: Vec<Image>,
     masks: Option<Vec<Vec<f32>>>,
+    domain: [f64; 4],
 }
 
 impl VolumeSlicer {
@@ -94,7 +96,17 @@ impl VolumeSlicer {
         {
             return Err(GiloError::Dimension("one W×H mask per slice is required".into()));
         }
-        Ok(Self { slices, masks })
+        Ok(Self { slices, masks, domain: [0.0, 0.0, 1.0, 1.0] })
+    }
+
+    /// The same stack over the world rectangle `[x0, y0, x1, y1]` (render convention).
+    pub fn with_domain(mut self, domain: [f64; 4]) -> Result<Self> {
+        let [x0, y0, x1, y1] = domain;
+        if !(domain.iter().all(|v| v.is_finite()) && x1 > x0 && y1 > y0) {
+            return Err(GiloError::InvalidArgument(format!("bad slice domain {domain:?}")));
+        }
+        self.domain = domain;
+        Ok(self)
     }
 
     /// The z coordinate of slice `k`.
@@ -123,10 +135,11 @@ impl Slicer for VolumeSlicer {
             spec: SliceSpec::condition(3, &[2], &[self.z(index)])?,
             reference,
             mask: self.masks.as_ref().map(|m| m[index].clone()),
-            domain: [0.0, 0.0, 1.0, 1.0],
+            domain: self.domain,
         })
     }
     fn bounds(&self) -> Vec<[f64; 2]> {
-        vec![[0.0, 1.0]; 3]
+        let [x0, y0, x1, y1] = self.domain;
+        vec![[x0, x1], [y0, y1], [0.0, 1.0]]
     }
 }

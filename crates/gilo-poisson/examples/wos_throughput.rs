@@ -7,7 +7,8 @@ fn main() -> gilo_core::Result<()> {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let num = |i: usize, d: u32| args.get(i).and_then(|a| a.parse().ok()).unwrap_or(d);
     let (w, bins, walks) = (num(0, 64), num(1, 64), num(2, 2000));
-    let names: Vec<&str> = if args.len() > 3 { args[3..].iter().map(String::as_str).collect() } else { vec!["disk", "star"] };
+    let names: Vec<&str> =
+        if args.len() > 3 { args[3..].iter().map(String::as_str).collect() } else { vec!["disk", "star"] };
     for name in names {
         let d = Domain::load(name)?;
         let r = wos::harmonic_measure(&d, w, w, bins as usize, walks, 1)?;

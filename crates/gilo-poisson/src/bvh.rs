@@ -85,31 +85,51 @@ impl SegmentBvh {
 
     /// The closest segment to `p` among those closer than `sqrt(bound2)`, or `None`.
     pub fn closest_within(&self, p: [f64; 2], bound2: f64) -> Option<Hit> {
-        let mut best = Hit { dist2: bound2, seg: usize::MAX, t: 0.0 };
+        self.closest_relaxed(p, bound2.sqrt(), |b| b)
+    }
+
+    /// Like [`SegmentBvh::closest_within`] (with `bound` a distance), but skipping every node
+    /// whose box is at least `cut(best)` away, `best` the best distance so far. With `cut(b) ≤ b`
+    /// nondecreasing, the hit is a real segment at distance `best` and every segment is at least
+    /// `cut(best)` away: a node pruned earlier was beyond `cut` of a larger best.
+    pub fn closest_relaxed(&self, p: [f64; 2], bound: f64, cut: impl Fn(f64) -> f64) -> Option<Hit> {
+        let mut best = Hit { dist2: bound * bound, seg: usize::MAX, t: 0.0 };
+        let c = if bound.is_finite() { cut(bound).max(0.0) } else { f64::INFINITY };
+        let mut cut2 = c * c;
         // Depth ≤ ⌈log2 n⌉ + 1 ≤ 34 for u32 indices, and each level pushes at most one extra.
-        let mut stack = [0u32; 72];
+        // Entries carry their box distance, so a pop needs no second box test.
+        let mut stack = [(0u32, 0.0f64); 72];
+        stack[0].1 = self.nodes[0].dist2(p);
         let mut top = 1usize;
         while top > 0 {
             top -= 1;
-            let node = &self.nodes[stack[top] as usize];
-            if node.dist2(p) >= best.dist2 {
+            let (index, d2) = stack[top];
+            if d2 >= cut2 {
                 continue;
             }
+            let node = &self.nodes[index as usize];
             if node.count > 0 {
                 for &s in &self.order[node.start as usize..(node.start + node.count) as usize] {
                     let (d2, t) = self.segs[s as usize].closest(p);
                     if d2 < best.dist2 {
                         best = Hit { dist2: d2, seg: s as usize, t };
+                        let c = cut(d2.sqrt()).max(0.0);
+                        cut2 = c * c;
                     }
                 }
             } else {
                 let (l, r) = (node.start, node.start + 1);
                 let (dl, dr) = (self.nodes[l as usize].dist2(p), self.nodes[r as usize].dist2(p));
                 // Push the farther child first so the nearer one is visited first.
-                let (near, far) = if dl <= dr { (l, r) } else { (r, l) };
-                stack[top] = far;
-                stack[top + 1] = near;
-                top += 2;
+                let (near, far) = if dl <= dr { ((l, dl), (r, dr)) } else { ((r, dr), (l, dl)) };
+                if far.1 < cut2 {
+                    stack[top] = far;
+                    top += 1;
+                }
+                if near.1 < cut2 {
+                    stack[top] = near;
+                    top += 1;
+                }
             }
         }
         (best.seg != usize::MAX).then_some(best)

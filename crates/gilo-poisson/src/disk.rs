@@ -5,7 +5,7 @@
 //!
 //! `P(r, θ, ·)` is the density of the wrapped Cauchy distribution in `φ = 2πz` with location θ
 //! and concentration r, whose inverse CDF is `φ(t) = θ + 2 atan(c · tan(π(t − ½)))`,
-//! `c = (1 + r)/(1 − r)`. Substituting `z = φ(t)/2π` gives `u = ∫₀¹ g(φ(t)/2π mod 1) dt`: the
+//! `c = (1 − r)/(1 + r)`. Substituting `z = φ(t)/2π` gives `u = ∫₀¹ g(φ(t)/2π mod 1) dt`: the
 //! kernel's peak near `r → 1` is absorbed by the change of variables, and adaptive
 //! Gauss–Legendre in `t` resolves what remains of `g`.
 
@@ -31,7 +31,7 @@ pub fn closed_form(g: &dyn Fn(f64) -> f64, r: f64, theta: f64) -> f64 {
     if r >= 1.0 {
         return g(zeta);
     }
-    let c = (1.0 + r) / (1.0 - r);
+    let c = (1.0 - r) / (1.0 + r);
     let z_of = |t: f64| (zeta + (c * (PI * (t - 0.5)).tan()).atan() / PI).rem_euclid(1.0);
     quadrature::integrate(|t| g(z_of(t)), 0.0, 1.0, 8, 1e-10)
 }
@@ -65,8 +65,7 @@ mod tests {
 
     /// Direct trapezoid rule on the periodic kernel (spectrally accurate for smooth periodic g).
     fn direct(g: &dyn Fn(f64) -> f64, r: f64, theta: f64, n: usize) -> f64 {
-        (0..n).map(|k| (k as f64 + 0.5) / n as f64).map(|z| poisson_kernel(r, theta, z) * g(z)).sum::<f64>()
-            / n as f64
+        (0..n).map(|k| (k as f64 + 0.5) / n as f64).map(|z| poisson_kernel(r, theta, z) * g(z)).sum::<f64>() / n as f64
     }
 
     #[test]

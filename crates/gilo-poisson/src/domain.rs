@@ -215,6 +215,19 @@ impl Domain {
         }
     }
 
+    /// Bounds `(lower, upper)` on the distance `d` from `p` to the boundary, `lower ≤ d ≤ upper`
+    /// with `lower = upper − slack(upper)`, from a search that skips nodes at least
+    /// `b − slack(b)` away (`b` the best distance so far); `hint ≥ d` prunes it further.
+    /// `b − slack(b)` must be nondecreasing with `0 ≤ slack(b) ≤ b`; `slack = 0` gives the exact
+    /// distance. Far from the boundary (where many segments are about equally close, e.g. the
+    /// centre of a disk) a positive slack makes the search much cheaper.
+    pub fn distance_bounds(&self, p: [f64; 2], hint: f64, slack: impl Fn(f64) -> f64) -> (f64, f64) {
+        let cut = |b: f64| b - slack(b).clamp(0.0, b);
+        let hit = self.bvh.closest_relaxed(p, hint, cut).or_else(|| self.bvh.closest_relaxed(p, f64::INFINITY, cut));
+        let upper = hit.map_or(f64::INFINITY, |h| h.dist2.sqrt());
+        (cut(upper).max(0.0), upper)
+    }
+
     fn boundary_point(&self, hit: crate::bvh::Hit) -> BoundaryPoint {
         let seg = &self.segs[hit.seg];
         let point = [seg.a[0] + hit.t * (seg.b[0] - seg.a[0]), seg.a[1] + hit.t * (seg.b[1] - seg.a[1])];

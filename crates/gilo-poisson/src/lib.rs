@@ -13,15 +13,20 @@
 //! * [`disk`]: the closed-form Poisson integral on the unit disk.
 //! * [`baselines`]: fixed-output-basis compressions of the reference at an equal number of floats
 //!   (Haar top-K, K 1D Gaussians per vertex; the paper's Fig. 9).
+//! * [`boundary`], [`kernel`], [`solve`]: boundary values as 1D mixtures, the 3D kernel fit, and
+//!   the closed-form solve with culling and the interior mask.
 
 pub mod baselines;
+pub mod boundary;
 mod bvh;
 pub mod disk;
 pub mod domain;
 pub mod grid;
+pub mod kernel;
 mod quadrature;
 pub mod reference;
 mod shapes;
+pub mod solve;
 pub mod wos;
 
 pub use domain::{Curve, Domain};

@@ -177,8 +177,7 @@ impl ReferenceVolume {
             if t.dtype() != Dtype::F32 || t.shape() != shape.as_slice() {
                 return Err(bad(format!("tensor {name}: expected F32 {shape:?}, got {:?} {:?}", t.dtype(), t.shape())));
             }
-            let v: Vec<f32> =
-                t.data().chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect();
+            let v: Vec<f32> = t.data().chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect();
             if v.iter().any(|x| !x.is_finite()) {
                 return Err(GiloError::NonFinite(format!("tensor {name}")));
             }

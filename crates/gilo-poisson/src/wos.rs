@@ -80,25 +80,43 @@ struct Exit {
     capped: bool,
 }
 
+/// Slack of the sphere radius far from the boundary, relative to `d/D` (`D` the bbox
+/// diagonal): a step uses a radius `r ≥ d − η(d)`, `η(d) = ε/4 + SLACK·d²/D` (any ball inside Ω
+/// keeps WoS unbiased). The closest-point search then stops early where many segments are about
+/// equally far, while near the boundary the sphere still comes within ε/4 of it.
+const SLACK: f64 = 0.1;
+
 /// One walk from `start`; see the [module docs](self).
 ///
-/// After a step of radius `d` the nearest boundary point of the previous position lies within
-/// `2d` of the new one, which bounds (and prunes) the next closest-point query.
+/// Each step takes distance bounds `lower ≤ d ≤ upper` ([`Domain::distance_bounds`] with the
+/// slack of [`SLACK`]). While
+/// `lower ≥ ε` the walk steps with radius `lower`; otherwise the exact closest point decides
+/// whether it has entered the ε-shell (and gives its `z`). After a step of radius `r` the next
+/// distance is at most `upper + r`, which bounds (and prunes) the next search.
 fn walk(domain: &Domain, start: [f64; 2], opts: &WosOptions, rng: &mut Rng) -> Exit {
     let mut x = start;
-    let mut b = domain.closest_point(x);
+    let mut hint = f64::INFINITY;
     let mut steps = 0u32;
+    let (shell, k) = (0.25 * opts.epsilon, SLACK / domain.diagonal());
+    let slack = |b: f64| shell + k * b * b;
     loop {
-        if b.distance < opts.epsilon {
-            return Exit { z: b.z, steps, capped: false };
-        }
+        let (lower, upper) = domain.distance_bounds(x, hint, slack);
+        let r = if lower >= opts.epsilon {
+            lower
+        } else {
+            let b = domain.closest_point_within(x, upper * (1.0 + 1e-12));
+            if b.distance < opts.epsilon {
+                return Exit { z: b.z, steps, capped: false };
+            }
+            b.distance
+        };
         if steps >= opts.max_steps {
+            let b = domain.closest_point_within(x, upper * (1.0 + 1e-12));
             return Exit { z: b.z, steps, capped: true };
         }
         let (s, c) = rng.uniform(0.0, TAU).sin_cos();
-        let r = b.distance;
         x = [x[0] + r * c, x[1] + r * s];
-        b = domain.closest_point_within(x, 2.0 * r * (1.0 + 1e-12) + 1e-300);
+        hint = (upper + r) * (1.0 + 1e-12);
         steps += 1;
     }
 }

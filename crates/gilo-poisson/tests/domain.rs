@@ -27,9 +27,10 @@ fn disk_z_is_the_polar_angle_over_two_pi() {
         let phi = std::f64::consts::TAU * z;
         let p = d.point_at(z);
         assert!((p[0] - phi.cos()).abs() < 1e-5 && (p[1] - phi.sin()).abs() < 1e-5, "z={z}: {p:?}");
-        // A point just inside maps back to the same z.
-        let (dist, zc) = d.closest([0.9 * phi.cos(), 0.9 * phi.sin()]);
-        assert!((dist - 0.1).abs() < 1e-5);
+        // A point just inside maps back to about the same z (the polygon projection moves it by
+        // at most (1 − r)·(π/1024)/2π along the boundary).
+        let (dist, zc) = d.closest([0.999 * phi.cos(), 0.999 * phi.sin()]);
+        assert!((dist - 1e-3).abs() < 1e-5);
         let dz = (zc - z + 0.5).rem_euclid(1.0) - 0.5;
         assert!(dz.abs() < 1e-6, "z={z}: {zc}");
     }
@@ -76,6 +77,13 @@ fn closest_matches_brute_force() {
             }
             let hinted = d.closest_point_within(p, 2.0 * slow.distance + 1e-9);
             assert_eq!(hinted.distance, fast.distance);
+            // Relaxed bounds bracket the distance, with the promised gap.
+            let slack = |b: f64| 1e-3 + 0.1 * b * b;
+            let (lo, hi) = d.distance_bounds(p, f64::INFINITY, slack);
+            assert!(lo <= slow.distance + 1e-12 && slow.distance <= hi + 1e-12, "{name} {p:?}: {lo} {hi}");
+            assert!((hi - slack(hi) - lo).abs() < 1e-12 || lo == 0.0);
+            let (lo2, hi2) = d.distance_bounds(p, 3.0 * slow.distance + 1e-9, slack);
+            assert!(lo2 <= slow.distance + 1e-12 && slow.distance <= hi2 + 1e-12);
         }
     }
 }
@@ -112,14 +120,22 @@ fn json_round_trip_and_errors() {
     let again = Domain::from_json_str(&d.to_json()).unwrap();
     assert_eq!(again.curves(), d.curves());
 
-    assert!(err_of(r#"{"curves": [{"points": [[0,0]], "closed": false}, {"points": [[0,0],[1,0],[0,1]], "closed": true}]}"#)
-        .contains("curve 0: a open curve needs at least 2 points"));
+    assert!(
+        err_of(
+            r#"{"curves": [{"points": [[0,0]], "closed": false}, {"points": [[0,0],[1,0],[0,1]], "closed": true}]}"#
+        )
+        .contains("curve 0: a open curve needs at least 2 points")
+    );
     assert!(err_of(r#"{"curves": [{"points": [[0,0],[1,0]], "closed": true}]}"#).contains("at least 3 points"));
-    assert!(err_of(r#"{"curves": [{"points": [[0,0],[1,0],[1,0],[0,1]], "closed": true}]}"#)
-        .contains("zero-length segment from point 1 to point 2"));
+    assert!(
+        err_of(r#"{"curves": [{"points": [[0,0],[1,0],[1,0],[0,1]], "closed": true}]}"#)
+            .contains("zero-length segment from point 1 to point 2")
+    );
     assert!(err_of(r#"{"curves": [{"points": [[0,0],[1,0]]}]}"#).contains("at least one closed curve"));
     assert!(err_of(r#"{"curves": []}"#).contains("at least one curve"));
-    assert!(err_of(r#"{"curves": [{"points": [[0,0],[1e999,0],[0,1]], "closed": true}]}"#).contains("invalid domain JSON"));
+    assert!(
+        err_of(r#"{"curves": [{"points": [[0,0],[1e999,0],[0,1]], "closed": true}]}"#).contains("invalid domain JSON")
+    );
     assert!(err_of(r#"{"curves": [{"points": [[0,0],[1,0],[0,1]], "closd": true}]}"#).contains("unknown field"));
     assert!(err_of("{").contains("invalid domain JSON"));
     let nan = gilo_poisson::Curve { points: vec![[0.0, 0.0], [f64::NAN, 0.0], [0.0, 1.0]], closed: true };

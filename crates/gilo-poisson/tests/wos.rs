@@ -42,7 +42,11 @@ fn wos_solve_matches_the_disk_closed_form() {
         let err = (f64::from(sol.image.data[p]) - exact).abs();
         let se = f64::from(sol.std_error.data[p]);
         // 4σ of the mean, plus the ε-shell bias (exit within ε of the walk's last point).
-        assert!(err <= 4.0 * se + shell_bias(), "pixel {p} at {c:?}: |{} − {exact}| = {err}, σ = {se}", sol.image.data[p]);
+        assert!(
+            err <= 4.0 * se + shell_bias(),
+            "pixel {p} at {c:?}: |{} − {exact}| = {err}, σ = {se}",
+            sol.image.data[p]
+        );
         worst = worst.max(err / se);
         checked += 1;
     }
@@ -152,4 +156,30 @@ fn open_curves_and_holes_absorb_walks() {
     let v = sol.image.data[8 * 16 + 8];
     assert!(v > 0.5 && v < 1.0, "{v}");
     assert!(sol.image.data[16 + 1] < 0.2);
+}
+
+#[test]
+fn wos_reproduces_a_harmonic_polynomial_on_every_builtin() {
+    // u = x² − y² + 0.5x is harmonic everywhere, so with g(z) = u(point_at(z)) on every curve
+    // (holes and slits included) the solution is u itself. The exit point is the projection of
+    // a point within ε, so the bias is at most ε·max|∇u| (|∇u| ≤ 2√2 + 0.5 on [−1, 1]²).
+    let u = |p: [f64; 2]| p[0] * p[0] - p[1] * p[1] + 0.5 * p[0];
+    for name in Domain::BUILTINS {
+        let d = Domain::builtin(name).unwrap();
+        let g = |z: f64| u(d.point_at(z));
+        let sol = wos::solve(&d, &g, 8, 8, 4000, 17).unwrap();
+        let grid = d.grid(8, 8).unwrap();
+        let bias = WosOptions::for_domain(&d).epsilon * (2.0 * 2f64.sqrt() + 0.5);
+        let mut worst = 0.0f64;
+        for p in 0..grid.len() {
+            if !d.contains(grid.centre_of(p)) {
+                continue;
+            }
+            let err = (f64::from(sol.image.data[p]) - u(grid.centre_of(p))).abs();
+            let se = f64::from(sol.std_error.data[p]);
+            assert!(err <= 4.0 * se + bias, "{name} pixel {p}: err {err}, σ {se}");
+            worst = worst.max(err / se.max(1e-12));
+        }
+        eprintln!("{name}: worst |err|/σ = {worst:.2}, {:.1} steps/walk", sol.stats.steps_per_walk());
+    }
 }

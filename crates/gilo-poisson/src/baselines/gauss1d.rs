@@ -114,7 +114,11 @@ fn fit_column(col: &[f64], k: usize, periodic: bool) -> Vec<Lobe1d> {
         }
         let step = |i: usize, dir: isize| -> Option<usize> {
             let n = i as isize + dir;
-            if periodic { Some(n.rem_euclid(nb as isize) as usize) } else { (0..nb as isize).contains(&n).then_some(n as usize) }
+            if periodic {
+                Some(n.rem_euclid(nb as isize) as usize)
+            } else {
+                (0..nb as isize).contains(&n).then_some(n as usize)
+            }
         };
         let mut half = 0usize;
         for dir in [-1isize, 1] {
@@ -196,7 +200,9 @@ impl VertexBaseline for Gaussians1d {
                 lobes
                     .iter()
                     .filter(|l| l.weight != 0.0)
-                    .map(|l| f64::from(l.weight) * g.iter().enumerate().map(|(b, gb)| self.bin_mass(l, b) * gb).sum::<f64>())
+                    .map(|l| {
+                        f64::from(l.weight) * g.iter().enumerate().map(|(b, gb)| self.bin_mass(l, b) * gb).sum::<f64>()
+                    })
                     .sum()
             })
             .collect()
@@ -217,9 +223,12 @@ mod tests {
     #[test]
     fn em_recovers_two_separated_lobes() {
         let nb = 128;
-        let pdf = |z: f64, mu: f64, s: f64| (-0.5 * ((z - mu) / s).powi(2)).exp() / (s * (std::f64::consts::TAU).sqrt());
-        let col: Vec<f64> =
-            (0..nb).map(|b| (b as f64 + 0.5) / nb as f64).map(|z| 0.3 * pdf(z, 0.25, 0.03) + 0.7 * pdf(z, 0.7, 0.05)).collect();
+        let pdf =
+            |z: f64, mu: f64, s: f64| (-0.5 * ((z - mu) / s).powi(2)).exp() / (s * (std::f64::consts::TAU).sqrt());
+        let col: Vec<f64> = (0..nb)
+            .map(|b| (b as f64 + 0.5) / nb as f64)
+            .map(|z| 0.3 * pdf(z, 0.25, 0.03) + 0.7 * pdf(z, 0.7, 0.05))
+            .collect();
         let mut lobes = fit_column(&col, 2, false);
         lobes.sort_by(|a, b| a.mean.total_cmp(&b.mean));
         assert!((lobes[0].mean - 0.25).abs() < 2e-3 && (lobes[1].mean - 0.7).abs() < 2e-3, "{lobes:?}");

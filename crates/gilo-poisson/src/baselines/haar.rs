@@ -56,7 +56,10 @@ impl HaarTopK {
     /// vertex (ties broken by the lower index). `B` must be a power of two.
     pub fn build(reference: &ReferenceVolume, nx: usize, ny: usize, k: usize) -> Result<Self> {
         if !reference.z_bins.is_power_of_two() {
-            return Err(GiloError::InvalidArgument(format!("Haar needs a power-of-two bin count, got {}", reference.z_bins)));
+            return Err(GiloError::InvalidArgument(format!(
+                "Haar needs a power-of-two bin count, got {}",
+                reference.z_bins
+            )));
         }
         if k == 0 {
             return Err(GiloError::InvalidArgument("Haar top-K needs K ≥ 1".into()));

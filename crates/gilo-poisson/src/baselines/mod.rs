@@ -33,7 +33,9 @@ impl VertexGrid {
     /// A grid, checking `nx, ny ≥ 2`.
     pub fn new(nx: usize, ny: usize, bbox: [f64; 4]) -> Result<Self> {
         if nx < 2 || ny < 2 {
-            return Err(GiloError::InvalidArgument(format!("a vertex grid needs at least 2x2 vertices, got {nx}x{ny}")));
+            return Err(GiloError::InvalidArgument(format!(
+                "a vertex grid needs at least 2x2 vertices, got {nx}x{ny}"
+            )));
         }
         PixelGrid::new(1, 1, bbox)?;
         Ok(Self { nx, ny, bbox })
@@ -102,7 +104,9 @@ impl VertexField {
                 let (fx, fy) = (gx - i0 as f64, gy - j0 as f64);
                 let mut col = vec![0.0; reference.z_bins];
                 let mut total = 0.0;
-                for (di, dj, wt) in [(0, 0, (1.0 - fx) * (1.0 - fy)), (1, 0, fx * (1.0 - fy)), (0, 1, (1.0 - fx) * fy), (1, 1, fx * fy)] {
+                for (di, dj, wt) in
+                    [(0, 0, (1.0 - fx) * (1.0 - fy)), (1, 0, fx * (1.0 - fy)), (0, 1, (1.0 - fx) * fy), (1, 1, fx * fy)]
+                {
                     let (i, j) = ((i0 + di).min(w - 1), (j0 + dj).min(h - 1));
                     if wt > 0.0 && inside(i, j) {
                         total += wt;
@@ -111,7 +115,8 @@ impl VertexField {
                 }
                 if total > 0.0 {
                     col.iter_mut().for_each(|c| *c /= total);
-                } else if let Some(p) = nearest_interior(&inside, w, h, gx.round() as usize, gy.round() as usize, reach) {
+                } else if let Some(p) = nearest_interior(&inside, w, h, gx.round() as usize, gy.round() as usize, reach)
+                {
                     col = reference.column(p);
                 }
                 col

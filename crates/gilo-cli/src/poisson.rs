@@ -1,0 +1,202 @@
+//! `gilo poisson ...`: precomputed Poisson kernels for 2D Dirichlet problems (the paper's §5.1).
+
+use crate::args::{parse_size, write_json};
+use clap::{Args, Subcommand};
+use gilo_core::io::{read_mixture, write_mixture};
+use gilo_core::{CullPolicy, GiloError};
+use gilo_fit::fit::{Budget, FitConfig};
+use gilo_poisson::boundary::{eval_periodic, read_boundary};
+use gilo_poisson::kernel::{fit_kernel, kernel_domain};
+use gilo_poisson::solve::solve;
+use gilo_poisson::{Domain, ReferenceVolume, wos};
+use gilo_raster::render::Backend;
+use indicatif::ProgressBar;
+use serde_json::json;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::AtomicBool;
+
+/// The `gilo poisson` subcommands.
+#[derive(Subcommand)]
+pub enum PoissonCommand {
+    /// Walk-on-Spheres harmonic measure per pixel: every slice P(·, ·, z) in one run.
+    Reference(ReferenceArgs),
+    /// Fits the 3D kernel P(x, y, z) to a reference through its slices at z.
+    Fit(FitArgs),
+    /// Solves for boundary values with the fitted kernel, in closed form, and splats u.
+    Solve(SolveArgs),
+    /// The Monte Carlo baseline: Walk on Spheres for the given boundary values.
+    Wos(WosArgs),
+}
+
+/// `gilo poisson reference`.
+#[derive(Args)]
+pub struct ReferenceArgs {
+    /// Built-in domain (disk, square, occluder, open-curve, star) or a domain JSON file.
+    #[arg(long)]
+    domain: String,
+    /// Pixels per side of the reference grid over the domain's bounding box.
+    #[arg(long, default_value_t = 64)]
+    res: u32,
+    /// z bins (a power of two suits the Haar baseline).
+    #[arg(long, default_value_t = 64)]
+    z_bins: usize,
+    /// Walks per pixel.
+    #[arg(long, default_value_t = 2000)]
+    walks: u32,
+    /// Seed.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Output reference file (.safetensors).
+    #[arg(short, long)]
+    output: PathBuf,
+}
+
+/// `gilo poisson fit`.
+#[derive(Args)]
+pub struct FitArgs {
+    /// The domain the reference was computed for.
+    #[arg(long)]
+    domain: String,
+    /// Reference file from `gilo poisson reference`.
+    #[arg(long)]
+    reference: PathBuf,
+    /// Lobe budget (the paper uses 1200–3000).
+    #[arg(long)]
+    gaussians: usize,
+    /// Iterations.
+    #[arg(long, default_value_t = 3000)]
+    iters: usize,
+    /// Seed.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// auto | gpu | cpu.
+    #[arg(long, default_value = "cpu")]
+    backend: String,
+    /// Output kernel (.json or .safetensors).
+    #[arg(short, long)]
+    output: PathBuf,
+}
+
+/// `gilo poisson solve`.
+#[derive(Args)]
+pub struct SolveArgs {
+    /// Fitted kernel.
+    #[arg(long)]
+    kernel: PathBuf,
+    /// Boundary values: a 1D mixture over z (.json/.safetensors) or `z,value` samples (.csv).
+    #[arg(long)]
+    boundary: PathBuf,
+    /// Output size WxH over the domain's bounding box.
+    #[arg(long, default_value = "256x256")]
+    size: String,
+    /// Drop pairs of exact mass ≤ EPS (bound recorded in the summary).
+    #[arg(long, allow_hyphen_values = true)]
+    cull_mass: Option<f64>,
+    /// The paper's K-σ overlap test.
+    #[arg(long, allow_hyphen_values = true)]
+    cull_sigma: Option<f64>,
+    /// auto | gpu | cpu.
+    #[arg(long, default_value = "cpu")]
+    backend: String,
+    /// Output image (.exr linear; a colour-mapped .png preview is written beside it).
+    #[arg(short, long)]
+    output: PathBuf,
+}
+
+/// `gilo poisson wos`.
+#[derive(Args)]
+pub struct WosArgs {
+    /// Domain.
+    #[arg(long)]
+    domain: String,
+    /// Boundary values (as for solve).
+    #[arg(long)]
+    boundary: PathBuf,
+    /// Output size WxH.
+    #[arg(long, default_value = "256x256")]
+    size: String,
+    /// Walks per pixel.
+    #[arg(long, default_value_t = 256)]
+    walks: u32,
+    /// Seed.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Output image (.exr; a .png preview is written beside it).
+    #[arg(short, long)]
+    output: PathBuf,
+}
+
+fn write_with_preview(image: &gilo_raster::image::Image, output: &Path) -> Result<(), GiloError> {
+    image.write(output)?;
+    if output.extension().is_some_and(|e| !e.eq_ignore_ascii_case("png")) {
+        image.write(&output.with_extension("png"))?;
+    }
+    Ok(())
+}
+
+/// Runs one `gilo poisson` subcommand.
+pub fn run(cmd: PoissonCommand) -> Result<(), GiloError> {
+    match cmd {
+        PoissonCommand::Reference(a) => {
+            let domain = Domain::load(&a.domain)?;
+            let r = wos::harmonic_measure(&domain, a.res, a.res, a.z_bins, a.walks, a.seed)?;
+            r.save(&a.output)?;
+            println!(
+                "{}",
+                json!({"walks_per_second": r.stats.walks_per_second(), "steps_per_walk": r.stats.steps_per_walk(),
+                                  "seconds": r.stats.seconds, "capped": r.stats.capped})
+            );
+        }
+        PoissonCommand::Fit(a) => {
+            gilo_core::io::Format::from_path(&a.output)?;
+            let domain = Domain::load(&a.domain)?;
+            let reference = ReferenceVolume::load(&a.reference)?;
+            let config = FitConfig {
+                budget: Budget::Lobes(a.gaussians),
+                iterations: a.iters,
+                seed: a.seed,
+                ..Default::default()
+            };
+            let bar = ProgressBar::new(a.iters as u64);
+            let (kernel, psnr) = fit_kernel(
+                &domain,
+                &reference,
+                config,
+                a.backend.parse::<Backend>()?,
+                &AtomicBool::new(false),
+                &mut |p| {
+                    bar.set_position(p.iteration as u64);
+                    bar.set_message(format!("PSNR {}", p.psnr.map_or("-".into(), |v| format!("{v:.2} dB"))));
+                },
+            )?;
+            bar.finish_and_clear();
+            write_mixture(&a.output, &kernel)?;
+            println!("{}", json!({"lobes": kernel.len(), "psnr_db": psnr}));
+        }
+        PoissonCommand::Solve(a) => {
+            let kernel = read_mixture(&a.kernel)?;
+            let domain = kernel_domain(&kernel).map_err(|e| e.in_file(&a.kernel))?;
+            let g = read_boundary(&a.boundary)?;
+            let policy = CullPolicy { mass_eps: a.cull_mass, sigma_k: a.cull_sigma };
+            policy.check()?;
+            let s = solve(&kernel, &g, &domain, parse_size(&a.size)?, &policy, a.backend.parse()?)?;
+            write_with_preview(&s.image, &a.output)?;
+            println!(
+                "{}",
+                json!({"output_lobes": s.output.len(), "cull": s.stats.to_json(&policy),
+                                  "seconds_apply": s.seconds.0, "seconds_splat": s.seconds.1})
+            );
+        }
+        PoissonCommand::Wos(a) => {
+            let domain = Domain::load(&a.domain)?;
+            let g = read_boundary(&a.boundary)?;
+            let f = |z: f64| eval_periodic(&g, z).unwrap_or(0.0);
+            let (w, h) = parse_size(&a.size)?;
+            let s = wos::solve(&domain, &f, w, h, a.walks, a.seed)?;
+            write_with_preview(&s.image, &a.output)?;
+            write_json(&a.output.with_extension("json"), &json!({"seconds": s.stats.seconds, "walks": s.stats.walks}))?;
+            println!("{}", json!({"seconds": s.stats.seconds, "walks_per_second": s.stats.walks_per_second()}));
+        }
+    }
+    Ok(())
+}

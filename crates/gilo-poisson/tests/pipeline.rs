@@ -1,0 +1,109 @@
+//! The Poisson pipeline end to end on the disk: WoS reference → 3D kernel fit → closed-form solve
+//! for boundary conditions not used in fitting, against the closed-form Poisson integral over
+//! r ≤ 0.95; culling keeps the error within its recorded bound; the WoS baseline agrees.
+
+use gilo_core::{CullPolicy, Mixture};
+use gilo_fit::fit::{Budget, FitConfig};
+use gilo_poisson::boundary::eval_periodic;
+use gilo_poisson::kernel::{fit_kernel, kernel_domain};
+use gilo_poisson::solve::solve;
+use gilo_poisson::{Domain, disk, wos};
+use gilo_raster::image::Image;
+use gilo_raster::render::Backend;
+use std::sync::atomic::AtomicBool;
+
+const N: u32 = 64;
+
+fn lobes(spec: &[(f64, f64, f64)]) -> Mixture {
+    let mut g = Mixture::new(1, 1).unwrap();
+    for &(w, m, s) in spec {
+        g.push(&[w], &[m], &[s * s]).unwrap();
+    }
+    g
+}
+
+/// Relative L2 of `u` against the closed form over pixels with r ≤ 0.95.
+fn disk_error(u: &Image, g: &Mixture) -> f64 {
+    let f = |z: f64| eval_periodic(g, z).unwrap();
+    let exact = disk::closed_form_image(&f, N, N).unwrap();
+    let (mut num, mut den) = (0.0, 0.0);
+    for j in 0..N {
+        for i in 0..N {
+            let (x, y) = (-1.0 + (i as f64 + 0.5) * 2.0 / N as f64, -1.0 + (j as f64 + 0.5) * 2.0 / N as f64);
+            if (x * x + y * y).sqrt() <= 0.95 {
+                let k = (j * N + i) as usize;
+                num += (u.data[k] as f64 - exact.data[k] as f64).powi(2);
+                den += (exact.data[k] as f64).powi(2);
+            }
+        }
+    }
+    (num / den).sqrt()
+}
+
+#[test]
+fn disk_pipeline_against_the_closed_form() {
+    let domain = Domain::builtin("disk").unwrap();
+    let reference = wos::harmonic_measure(&domain, 48, 48, 32, 1000, 1).unwrap();
+    let config = FitConfig { budget: Budget::Lobes(300), iterations: 1500, seed: 1, ..Default::default() };
+    let (kernel, psnr) =
+        fit_kernel(&domain, &reference, config, Backend::Cpu, &AtomicBool::new(false), &mut |_| {}).unwrap();
+    assert_eq!((kernel.dim(), kernel.out_dim(), kernel.len()), (3, Some(2), 300));
+    assert_eq!(kernel_domain(&kernel).unwrap().bbox(), domain.bbox());
+    let cases = [
+        ("wide lobe", lobes(&[(1.0, 0.3, 0.1)])),
+        ("narrow spike", lobes(&[(0.2, 0.7, 0.02)])),
+        ("sum of several", lobes(&[(0.5, 0.1, 0.05), (-0.3, 0.45, 0.08), (0.8, 0.8, 0.04), (0.2, 0.98, 0.03)])),
+    ];
+    let none = CullPolicy::NONE;
+    for (name, g) in &cases {
+        let s = solve(&kernel, g, &domain, (N, N), &none, Backend::Cpu).unwrap();
+        let err = disk_error(&s.image, g);
+        let culled =
+            solve(&kernel, g, &domain, (N, N), &CullPolicy { mass_eps: Some(1e-6), sigma_k: None }, Backend::Cpu)
+                .unwrap();
+        let err_culled = disk_error(&culled.image, g);
+        println!(
+            "{name}: rel L2 {err:.4} (culled {err_culled:.4}, kept {}/{}); kernel PSNR {psnr:.2} dB; apply {:.2e} s, splat {:.2e} s",
+            culled.stats.pairs_kept, culled.stats.pairs_total, s.seconds.0, s.seconds.1
+        );
+        assert!(err.is_finite() && err < 0.25, "{name}: rel L2 {err}");
+        assert!((err_culled - err).abs() < 0.01, "{name}: culling changed the error {err} → {err_culled}");
+    }
+    // The Monte Carlo baseline agrees with the closed form to within its noise.
+    let g = &cases[0].1;
+    let f = |z: f64| eval_periodic(g, z).unwrap();
+    let mc = wos::solve(&domain, &f, N, N, 64, 2).unwrap();
+    let mc_err = disk_error(&mc.image, g);
+    println!("WoS 64 walks/pixel: rel L2 {mc_err:.4} in {:.3} s", mc.stats.seconds);
+    assert!(mc_err < 0.2);
+}
+
+#[test]
+fn periodic_wrap_makes_a_lobe_at_z_0_act_near_z_1() {
+    let g = lobes(&[(1.0, 0.01, 0.03)]);
+    let wrapped = gilo_poisson::boundary::wrap_periodic(&g).unwrap();
+    assert_eq!(wrapped.len(), 2);
+    assert!((wrapped.lobe(1).mean[0] - 1.01).abs() < 1e-12);
+    assert!((eval_periodic(&g, 0.99).unwrap() - eval_periodic(&g, -0.01).unwrap()).abs() < 1e-12);
+}
+
+#[test]
+fn boundary_samples_fit_and_bad_csv_is_rejected() {
+    let samples: Vec<(f64, f64)> = (0..200)
+        .map(|k| {
+            let z = k as f64 / 200.0;
+            (z, (std::f64::consts::TAU * z).cos())
+        })
+        .collect();
+    let g = gilo_poisson::boundary::fit_samples(&samples, 32).unwrap();
+    for &(z, v) in samples.iter().step_by(17) {
+        assert!((eval_periodic(&g, z).unwrap() - v).abs() < 2e-3, "z={z}");
+    }
+    let dir = std::env::temp_dir().join(format!("gilo-bc-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let bad = dir.join("g.csv");
+    std::fs::write(&bad, "z,value\n0.1,abc\n").unwrap();
+    let err = gilo_poisson::boundary::read_boundary(&bad).unwrap_err().to_string();
+    assert!(err.contains("g.csv") && err.contains("line 2"), "{err}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
