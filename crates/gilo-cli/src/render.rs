@@ -42,12 +42,6 @@ pub struct RenderArgs {
 }
 
 /// Parses `WxH`.
-fn parse_size(s: &str) -> Result<(u32, u32), GiloError> {
-    let bad = || GiloError::InvalidArgument(format!("--size: expected WxH, got \"{s}\""));
-    let (w, h) = s.split_once(['x', 'X']).ok_or_else(bad)?;
-    Ok((w.trim().parse().map_err(|_| bad())?, h.trim().parse().map_err(|_| bad())?))
-}
-
 /// Reads the patch ids file: a JSON array of non-negative integers < 2^32.
 fn read_patch_ids(path: &Path) -> Result<Vec<u32>, GiloError> {
     let v = load_json(path)?;
@@ -79,7 +73,7 @@ pub fn run(a: RenderArgs) -> Result<(), GiloError> {
         )));
     }
     let mixture = load(&a.mix)?;
-    let (width, height) = parse_size(&a.size)?;
+    let (width, height) = crate::args::parse_size(&a.size)?;
     let d: Vec<f64> = parse_list(&a.domain, "--domain")?;
     let domain: [f64; 4] =
         d.try_into().map_err(|_| GiloError::InvalidArgument("--domain needs four numbers x0,y0,x1,y1".into()))?;

@@ -25,6 +25,48 @@ use crate::linalg::{self, MAX_DIM};
 use crate::mixture::{Mixture, broadcast_channels};
 use rayon::prelude::*;
 
+/// Evaluates `$body` with the constant `$D` equal to the run-time dimension `$n` (1..=8), so the
+/// pair kernel is monomorphised for compile-time sizes; larger `$n` is a dimension error.
+macro_rules! with_const_dim {
+    ($n:expr, $D:ident => $body:expr) => {
+        match $n {
+            1 => {
+                const $D: usize = 1;
+                $body
+            }
+            2 => {
+                const $D: usize = 2;
+                $body
+            }
+            3 => {
+                const $D: usize = 3;
+                $body
+            }
+            4 => {
+                const $D: usize = 4;
+                $body
+            }
+            5 => {
+                const $D: usize = 5;
+                $body
+            }
+            6 => {
+                const $D: usize = 6;
+                $body
+            }
+            7 => {
+                const $D: usize = 7;
+                $body
+            }
+            8 => {
+                const $D: usize = 8;
+                $body
+            }
+            n => Err(GiloError::Dimension(format!("dimension {n} exceeds {MAX_DIM}"))),
+        }
+    };
+}
+
 /// One operand of a pairwise operation, split into key and free coordinates (struct-of-arrays).
 #[derive(Debug, Clone)]
 pub(crate) struct PairSide {
@@ -374,32 +416,7 @@ fn run_item(
     out_dim: usize,
     dy: usize,
 ) -> Result<ItemOut> {
-    macro_rules! with_dy {
-        ($DO:literal) => {
-            match dy {
-                1 => run_item_dims::<$DO, 1>(left, right, item, cand, policy, out),
-                2 => run_item_dims::<$DO, 2>(left, right, item, cand, policy, out),
-                3 => run_item_dims::<$DO, 3>(left, right, item, cand, policy, out),
-                4 => run_item_dims::<$DO, 4>(left, right, item, cand, policy, out),
-                5 => run_item_dims::<$DO, 5>(left, right, item, cand, policy, out),
-                6 => run_item_dims::<$DO, 6>(left, right, item, cand, policy, out),
-                7 => run_item_dims::<$DO, 7>(left, right, item, cand, policy, out),
-                8 => run_item_dims::<$DO, 8>(left, right, item, cand, policy, out),
-                _ => Err(GiloError::Dimension(format!("{dy} shared coordinates exceed {MAX_DIM}"))),
-            }
-        };
-    }
-    match out_dim {
-        1 => with_dy!(1),
-        2 => with_dy!(2),
-        3 => with_dy!(3),
-        4 => with_dy!(4),
-        5 => with_dy!(5),
-        6 => with_dy!(6),
-        7 => with_dy!(7),
-        8 => with_dy!(8),
-        _ => Err(GiloError::Dimension(format!("output dim {out_dim} exceeds {MAX_DIM}"))),
-    }
+    with_const_dim!(out_dim, DO => with_const_dim!(dy, DY => run_item_dims::<DO, DY>(left, right, item, cand, policy, out)))
 }
 
 fn run_item_dims<const DO: usize, const DY: usize>(
@@ -462,35 +479,20 @@ fn add_weighted(acc: &mut [f64], wa: &[f64], wb: &[f64], density: f64, absolute:
 pub(crate) fn pairwise_total_mass(left: &PairSide, right: &PairSide) -> Result<Vec<f64>> {
     let channels = broadcast_channels(left.channels, right.channels)?;
     let dy = left.key_dim;
-    macro_rules! go {
-        ($DY:literal) => {
-            (0..right.len)
-                .into_par_iter()
-                .map(|j| {
-                    let mut acc = vec![0.0; channels];
-                    for i in 0..left.len {
-                        let pm = pair_mass::<$DY>(left, i, right, j).ok_or(GiloError::NotSpd {
-                            index: i,
-                            why: "sum of covariances is not positive definite".into(),
-                        })?;
-                        add_weighted(&mut acc, left.weight(i), right.weight(j), pm.density, false);
-                    }
-                    Ok(acc)
-                })
-                .collect::<Result<Vec<_>>>()?
-        };
-    }
-    let parts = match dy {
-        1 => go!(1),
-        2 => go!(2),
-        3 => go!(3),
-        4 => go!(4),
-        5 => go!(5),
-        6 => go!(6),
-        7 => go!(7),
-        8 => go!(8),
-        _ => return Err(GiloError::Dimension(format!("dim {dy} exceeds {MAX_DIM}"))),
-    };
+    let parts = with_const_dim!(dy, DY => (0..right.len)
+        .into_par_iter()
+        .map(|j| {
+            let mut acc = vec![0.0; channels];
+            for i in 0..left.len {
+                let pm = pair_mass::<DY>(left, i, right, j).ok_or(GiloError::NotSpd {
+                    index: i,
+                    why: "sum of covariances is not positive definite".into(),
+                })?;
+                add_weighted(&mut acc, left.weight(i), right.weight(j), pm.density, false);
+            }
+            Ok(acc)
+        })
+        .collect::<Result<Vec<_>>>())?;
     // Sum in a fixed order so the result has the same bits on every run.
     let mut total = vec![0.0; channels];
     for p in parts {

@@ -54,12 +54,12 @@ type Perturb = Box<dyn Fn(&mut Mixture, f64)>;
 fn check_fd(m: &Mixture, o: &RenderOptions, seed: u64, rel: f64, step: f64, f64_ref: bool) {
     let loss = if f64_ref { loss_f64 } else { loss };
     let c = m.channels();
-    let mut rng = Rng(seed);
+    let mut rng = Rng::new(seed);
     let g = Image::from_data(
         o.width,
         o.height,
         c,
-        (0..o.width as usize * o.height as usize * c).map(|_| rng.range(-1.0, 1.0) as f32).collect(),
+        (0..o.width as usize * o.height as usize * c).map(|_| rng.uniform(-1.0, 1.0) as f32).collect(),
     )
     .unwrap();
     let grads = render_backward(m, o, &g).unwrap();

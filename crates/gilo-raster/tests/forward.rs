@@ -233,10 +233,10 @@ fn million_lobes_into_2048_rgb_cpu() {
     assert!(img.data.iter().all(|v| v.is_finite()));
     let ev = m.evaluator().unwrap();
     let frame = o.frame().unwrap();
-    let mut rng = Rng(5);
+    let mut rng = Rng::new(5);
     let mut v = vec![0.0; 3];
     for _ in 0..24 {
-        let (i, j) = ((rng.f() * 2048.0) as u32, (rng.f() * 2048.0) as u32);
+        let (i, j) = ((rng.uniform(0.0, 1.0) * 2048.0) as u32, (rng.uniform(0.0, 1.0) * 2048.0) as u32);
         ev.eval_into(&frame.pixel_centre(i, j), &mut v).unwrap();
         for c in 0..3 {
             let r = img.get(i, j, c) as f64;

@@ -103,7 +103,7 @@ fn backward_parity_and_2d_dispatch() {
     }
     let domain = [0.0, 0.0, 1.0, 1.0];
     let (w, h) = (160u32, 128u32);
-    let mut rng = Rng(4);
+    let mut rng = Rng::new(4);
     for (c, filter, masked) in [(1, Filter::Point, false), (3, Filter::Pixel, true), (4, Filter::Point, true)] {
         let m = random_mixture(50 + c as u64, 300, c, domain, 0.01, 0.12);
         let mut o = RenderOptions::new(w, h, domain);
@@ -114,7 +114,7 @@ fn backward_parity_and_2d_dispatch() {
                 patch_ids: (0..m.len() as u32).map(|k| k % 2).collect(),
             });
         }
-        let dl = Image::from_data(w, h, c, (0..(w * h) as usize * c).map(|_| rng.range(-1.0, 1.0) as f32).collect())
+        let dl = Image::from_data(w, h, c, (0..(w * h) as usize * c).map(|_| rng.uniform(-1.0, 1.0) as f32).collect())
             .unwrap();
         o.backend = Backend::Gpu;
         let g = render_backward(&m, &o, &dl).unwrap();
@@ -124,7 +124,7 @@ fn backward_parity_and_2d_dispatch() {
     }
     // 70,000 lobes: the backward dispatch needs a 2D grid (65,535 groups per dimension max).
     let m = random_mixture(8, 70_000, 1, domain, 0.3 / 256.0, 2.0 / 256.0);
-    let dl = Image::from_data(256, 256, 1, (0..256 * 256).map(|_| rng.range(-1.0, 1.0) as f32).collect()).unwrap();
+    let dl = Image::from_data(256, 256, 1, (0..256 * 256).map(|_| rng.uniform(-1.0, 1.0) as f32).collect()).unwrap();
     let mut o = RenderOptions::new(256, 256, domain);
     o.backend = Backend::Gpu;
     let t = std::time::Instant::now();

@@ -5,26 +5,7 @@ use gilo_core::Mixture;
 use gilo_raster::gpu::{self, Availability};
 use gilo_raster::{Image, RenderOptions};
 
-/// A small deterministic generator (SplitMix64).
-pub struct Rng(pub u64);
-
-impl Rng {
-    pub fn next_u64(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    }
-    /// Uniform in [0, 1).
-    pub fn f(&mut self) -> f64 {
-        (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
-    }
-    /// Uniform in [a, b).
-    pub fn range(&mut self, a: f64, b: f64) -> f64 {
-        a + (b - a) * self.f()
-    }
-}
+pub use gilo_core::synthetic::Rng;
 
 /// Covariance with standard deviations (s1, s2) rotated by `angle`, row-major.
 pub fn cov(s1: f64, s2: f64, angle: f64) -> [f64; 4] {
@@ -38,12 +19,12 @@ pub fn cov(s1: f64, s2: f64, angle: f64) -> [f64; 4] {
 
 /// `n` random lobes over `domain` with world σ in `[smin, smax]`, weights in [-0.5, 1.5] (C ch).
 pub fn random_mixture(seed: u64, n: usize, channels: usize, domain: [f64; 4], smin: f64, smax: f64) -> Mixture {
-    let mut rng = Rng(seed);
+    let mut rng = Rng::new(seed);
     let mut m = Mixture::new(2, channels).unwrap();
     for _ in 0..n {
-        let w: Vec<f64> = (0..channels).map(|_| rng.range(-0.5, 1.5)).collect();
-        let mean = [rng.range(domain[0], domain[2]), rng.range(domain[1], domain[3])];
-        let c = cov(rng.range(smin, smax), rng.range(smin, smax), rng.range(0.0, std::f64::consts::PI));
+        let w: Vec<f64> = (0..channels).map(|_| rng.uniform(-0.5, 1.5)).collect();
+        let mean = [rng.uniform(domain[0], domain[2]), rng.uniform(domain[1], domain[3])];
+        let c = cov(rng.uniform(smin, smax), rng.uniform(smin, smax), rng.uniform(0.0, std::f64::consts::PI));
         m.push(&w, &mean, &c).unwrap();
     }
     m
