@@ -26,6 +26,28 @@ pub enum PoissonCommand {
     Solve(SolveArgs),
     /// The Monte Carlo baseline: Walk on Spheres for the given boundary values.
     Wos(WosArgs),
+    /// The inverse problem: boundary values whose solve matches a target u (kernel fixed).
+    Inverse(InverseArgs),
+}
+
+/// `gilo poisson inverse`.
+#[derive(Args)]
+pub struct InverseArgs {
+    /// Fitted kernel.
+    #[arg(long)]
+    kernel: PathBuf,
+    /// Target solution (EXR, 1 channel, over the domain's bounding box).
+    #[arg(long)]
+    target: PathBuf,
+    /// Lobes of the boundary mixture.
+    #[arg(long, default_value_t = 24)]
+    lobes: usize,
+    /// Iterations.
+    #[arg(long, default_value_t = 300)]
+    iters: usize,
+    /// Output boundary mixture (.json or .safetensors).
+    #[arg(short, long)]
+    output: PathBuf,
 }
 
 /// `gilo poisson reference`.
@@ -196,6 +218,26 @@ pub fn run(cmd: PoissonCommand) -> Result<(), GiloError> {
             write_with_preview(&s.image, &a.output)?;
             write_json(&a.output.with_extension("json"), &json!({"seconds": s.stats.seconds, "walks": s.stats.walks}))?;
             println!("{}", json!({"seconds": s.stats.seconds, "walks_per_second": s.stats.walks_per_second()}));
+        }
+        PoissonCommand::Inverse(a) => {
+            gilo_core::io::Format::from_path(&a.output)?;
+            let kernel = read_mixture(&a.kernel)?;
+            let domain = kernel_domain(&kernel).map_err(|e| e.in_file(&a.kernel))?;
+            let target = gilo_raster::image::Image::read(&a.target)?;
+            if target.channels != 1 || target.data.iter().any(|v| !v.is_finite()) {
+                return Err(GiloError::Format("the target must be a finite 1-channel image".into()).in_file(&a.target));
+            }
+            let opts =
+                gilo_poisson::inverse::InverseOptions { lobes: a.lobes, iterations: a.iters, ..Default::default() };
+            let start = std::time::Instant::now();
+            let (mut g, history) = gilo_poisson::inverse::solve_inverse(&kernel, &domain, &target, &opts)?;
+            g.meta.insert("provenance".into(), json!({"operation": "poisson inverse", "kernel": a.kernel.display().to_string(),
+                                                      "target": a.target.display().to_string(), "final_loss": history.last()}));
+            write_mixture(&a.output, &g)?;
+            println!(
+                "{}",
+                json!({"seconds": start.elapsed().as_secs_f64(), "loss_first": history.first(), "loss_last": history.last()})
+            );
         }
     }
     Ok(())

@@ -14,7 +14,8 @@
 //! * [`baselines`]: fixed-output-basis compressions of the reference at an equal number of floats
 //!   (Haar top-K, K 1D Gaussians per vertex; the paper's Fig. 9).
 //! * [`boundary`], [`kernel`], [`solve`]: boundary values as 1D mixtures, the 3D kernel fit, and
-//!   the closed-form solve with culling and the interior mask.
+//!   the closed-form solve with culling and the interior mask; [`inverse`]: boundary values from a
+//!   target solution, through the differentiable solve.
 
 pub mod baselines;
 pub mod boundary;
@@ -22,6 +23,7 @@ mod bvh;
 pub mod disk;
 pub mod domain;
 pub mod grid;
+pub mod inverse;
 pub mod kernel;
 mod quadrature;
 pub mod reference;
