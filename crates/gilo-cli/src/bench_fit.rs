@@ -33,6 +33,16 @@ pub struct BenchFitArgs {
     report: Option<PathBuf>,
 }
 
+/// The sun check: the compact lobe's distance from the peak, "none", or "no sun" for a map
+/// without a compact peak.
+fn sun_cell(r: &gilo_fit::quality::QualityRow) -> String {
+    match (r.has_sun, r.sun_lobe_distance_px) {
+        (false, _) => "no sun".into(),
+        (true, Some(d)) => format!("{d:.1} px"),
+        (true, None) => "none".into(),
+    }
+}
+
 /// Runs the quality table.
 pub fn run(a: BenchFitArgs) -> Result<(), GiloError> {
     let maps = if a.maps.is_empty() {
@@ -67,7 +77,7 @@ pub fn run(a: BenchFitArgs) -> Result<(), GiloError> {
                 r.baseline_psnr_log1p,
                 r.baseline_rel_l2,
                 r.seconds,
-                r.sun_lobe_distance_px.map_or("none".into(), |d| format!("{d:.1} px"))
+                sun_cell(&r)
             );
             rows.push(json!({"map": name, "row": r}));
             table.push((name.clone(), r));
@@ -128,7 +138,7 @@ fn write_report(dir: &std::path::Path, table: &[(String, gilo_fit::quality::Qual
                     r.baseline_psnr_log1p,
                     r.baseline_rel_l2,
                     r.seconds,
-                    r.sun_lobe_distance_px.map_or("none".into(), |d| format!("{d:.1} px"))
+                    sun_cell(r)
                 ),
             )
         })

@@ -20,12 +20,13 @@ pub struct DemoArgs {
     out: PathBuf,
 }
 
-fn embedded(name: &str, text: &str) -> Result<Mixture, GiloError> {
+/// Reads embedded mixture data (JSON or safetensors, by the extension of `name`).
+pub(crate) fn embedded(name: &str, bytes: &[u8]) -> Result<Mixture, GiloError> {
     // Parse through the same reader as files, so the embedded data is validated identically.
     let dir = std::env::temp_dir().join(format!("gilo-demo-{}", std::process::id()));
     std::fs::create_dir_all(&dir)?;
     let path = dir.join(name);
-    std::fs::write(&path, text)?;
+    std::fs::write(&path, bytes)?;
     let m = gilo_core::io::read_mixture(&path);
     let _ = std::fs::remove_dir_all(&dir);
     m
@@ -40,8 +41,11 @@ fn write(out: &Path, name: &str, m: &Mixture) -> Result<PathBuf, GiloError> {
 /// Runs the demo.
 pub fn run(a: DemoArgs) -> Result<(), GiloError> {
     std::fs::create_dir_all(&a.out).map_err(|e| GiloError::Io(e).in_file(&a.out))?;
-    let (kernel, input, blur) =
-        (embedded("kernel.json", KERNEL)?, embedded("input.json", INPUT)?, embedded("blur.json", BLUR)?);
+    let (kernel, input, blur) = (
+        embedded("kernel.json", KERNEL.as_bytes())?,
+        embedded("input.json", INPUT.as_bytes())?,
+        embedded("blur.json", BLUR.as_bytes())?,
+    );
     let (u, full) = ops::apply(&kernel, &input, &CullPolicy::NONE)?;
     let policy = CullPolicy { mass_eps: Some(1e-6), sigma_k: None };
     let (u_culled, culled) = ops::apply(&kernel, &input, &policy)?;

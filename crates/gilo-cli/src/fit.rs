@@ -4,7 +4,7 @@
 use clap::{Args, Subcommand};
 use gilo_core::io::write_mixture;
 use gilo_core::{GiloError, Mixture};
-use gilo_fit::fit::{Budget, FitConfig, Fitter, Outcome, checkpoint_path};
+use gilo_fit::fit::{Budget, Evaluation, FitConfig, Fitter, Outcome, checkpoint_path};
 use gilo_fit::report::{self, svg_plot};
 use gilo_fit::slicer::{ImageSlicer, Slicer, VolumeSlicer};
 use gilo_fit::tone::Tone;
@@ -29,12 +29,15 @@ pub enum FitCommand {
 #[derive(Args)]
 pub struct FitOptions {
     /// Fixed lobe budget.
-    #[arg(long, conflicts_with = "target_psnr", required_unless_present = "target_psnr")]
+    #[arg(long, conflicts_with_all = ["target_psnr", "target_rel_l2"], required_unless_present_any = ["target_psnr", "target_rel_l2"])]
     gaussians: Option<usize>,
     /// Grow the model until this PSNR (dB, of the tone-mapped values) is reached.
-    #[arg(long)]
+    #[arg(long, conflicts_with = "target_rel_l2")]
     target_psnr: Option<f64>,
-    /// Lobe cap for --target-psnr.
+    /// Grow the model until the relative L2 error of the linear values falls to this.
+    #[arg(long)]
+    target_rel_l2: Option<f64>,
+    /// Lobe cap for --target-psnr / --target-rel-l2.
     #[arg(long, default_value_t = 2000)]
     max_gaussians: usize,
     /// Iteration cap.
@@ -109,12 +112,25 @@ fn read_image(p: &Path) -> Result<Image, GiloError> {
     Ok(img)
 }
 
+/// The model-size rule from exactly one of `--gaussians`, `--target-psnr`, `--target-rel-l2`.
+pub fn budget(
+    gaussians: Option<usize>,
+    target_psnr: Option<f64>,
+    target_rel_l2: Option<f64>,
+    max_lobes: usize,
+) -> Result<Budget, GiloError> {
+    match (gaussians, target_psnr, target_rel_l2) {
+        (Some(n), None, None) => Ok(Budget::Lobes(n)),
+        (None, Some(psnr_db), None) => Ok(Budget::TargetPsnr { psnr_db, max_lobes }),
+        (None, None, Some(rel_l2)) => Ok(Budget::TargetRelL2 { rel_l2, max_lobes }),
+        _ => Err(GiloError::InvalidArgument(
+            "give exactly one of --gaussians N, --target-psnr DB, --target-rel-l2 E".into(),
+        )),
+    }
+}
+
 fn config(o: &FitOptions, hdr: bool) -> Result<(FitConfig, Backend), GiloError> {
-    let budget = match (o.gaussians, o.target_psnr) {
-        (Some(n), _) => Budget::Lobes(n),
-        (None, Some(db)) => Budget::TargetPsnr { psnr_db: db, max_lobes: o.max_gaussians },
-        (None, None) => return Err(GiloError::InvalidArgument("give --gaussians N or --target-psnr DB".into())),
-    };
+    let budget = budget(o.gaussians, o.target_psnr, o.target_rel_l2, o.max_gaussians)?;
     let tone = match o.tone.as_str() {
         "auto" if hdr => Tone::Log1p,
         "auto" | "linear" => Tone::Linear,
@@ -202,9 +218,10 @@ fn fit(slicer: &dyn Slicer, o: &FitOptions, hdr: bool, source: &str) -> Result<(
     let outcome = fitter.run(Some(&ckpt), &stop, &mut |p| {
         bar.set_position(p.iteration as u64);
         bar.set_message(format!(
-            "loss {:.4e}  PSNR {}  lobes {}",
+            "loss {:.4e}  PSNR {}  relL2 {}  lobes {}",
             p.loss,
             p.psnr.map_or("-".into(), |v| format!("{v:.2} dB")),
+            p.rel_l2.map_or("-".into(), |v| format!("{v:.4}")),
             p.lobes
         ));
     })?;
@@ -215,25 +232,30 @@ fn fit(slicer: &dyn Slicer, o: &FitOptions, hdr: bool, source: &str) -> Result<(
     }
     let seconds = start.elapsed().as_secs_f64();
     let mut m: Mixture = fitter.mixture()?;
-    let psnr = fitter.psnr()?;
+    let eval = fitter.evaluate()?;
     let state = fitter.state();
     m.meta.insert(
         "provenance".into(),
         json!({"tool": format!("gilo {}", env!("CARGO_PKG_VERSION")), "operation": "fit", "source": source,
-               "seed": cfg.seed, "iterations": state.iteration, "psnr_db": psnr, "tone": format!("{:?}", cfg.tone),
+               "seed": cfg.seed, "iterations": state.iteration, "psnr_db": eval.psnr_db,
+               "rel_l2": eval.rel_l2, "tone": format!("{:?}", cfg.tone),
                "domain": [0.0, 0.0, 1.0, 1.0]}),
     );
     write_mixture(&o.output, &m)?;
     if let Some(p) = &o.preview {
         fitter.render_slice(0)?.write(p)?;
     }
-    write_report(&fitter, o, psnr, seconds)?;
+    write_report(&fitter, o, &eval, seconds)?;
     let _ = std::fs::remove_file(&ckpt);
-    println!("{}", json!({"lobes": m.len(), "psnr_db": psnr, "iterations": state.iteration, "seconds": seconds}));
+    println!(
+        "{}",
+        json!({"lobes": m.len(), "psnr_db": eval.psnr_db, "rel_l2": eval.rel_l2, "iterations": state.iteration,
+               "seconds": seconds})
+    );
     Ok(())
 }
 
-fn write_report(fitter: &Fitter, o: &FitOptions, psnr: f64, seconds: f64) -> Result<(), GiloError> {
+fn write_report(fitter: &Fitter, o: &FitOptions, eval: &Evaluation, seconds: f64) -> Result<(), GiloError> {
     let dir = o.report.clone().unwrap_or_else(|| o.output.parent().map(Path::to_path_buf).unwrap_or_default());
     let dir = if dir.as_os_str().is_empty() { PathBuf::from(".") } else { dir };
     std::fs::create_dir_all(&dir).map_err(|e| GiloError::Io(e).in_file(&dir))?;
@@ -261,14 +283,17 @@ fn write_report(fitter: &Fitter, o: &FitOptions, psnr: f64, seconds: f64) -> Res
     let loss: Vec<(f64, f64)> = h.iter().map(|p| (p.iteration as f64, p.loss)).collect();
     let psnr_curve: Vec<(f64, f64)> = h.iter().filter_map(|p| p.psnr.map(|v| (p.iteration as f64, v))).collect();
     let lobes_psnr: Vec<(f64, f64)> = h.iter().filter_map(|p| p.psnr.map(|v| (p.lobes as f64, v))).collect();
+    let lobes_rel: Vec<(f64, f64)> = h.iter().filter_map(|p| p.rel_l2.map(|v| (p.lobes as f64, v))).collect();
     let figures = [
         svg_plot("Training loss", "iteration", "L1 + λ D-SSIM", &[("loss", loss)], true),
         svg_plot("PSNR", "iteration", "dB", &[("PSNR", psnr_curve)], false),
         svg_plot("Error against model size", "lobes", "PSNR (dB)", &[("fit", lobes_psnr)], false),
+        svg_plot("Linear error against model size", "lobes", "relative L2", &[("fit", lobes_rel)], true),
     ];
     let rows = vec![
         ("lobes".to_string(), fitter.state().params.len().to_string()),
-        ("PSNR (tone-mapped, dB)".into(), format!("{psnr:.3}")),
+        ("PSNR (tone-mapped, dB)".into(), format!("{:.3}", eval.psnr_db)),
+        ("relative L2 (linear)".into(), format!("{:.4}", eval.rel_l2)),
         ("iterations".into(), fitter.state().iteration.to_string()),
         ("time (s)".into(), format!("{seconds:.2}")),
     ];
@@ -285,7 +310,7 @@ fn write_report(fitter: &Fitter, o: &FitOptions, psnr: f64, seconds: f64) -> Res
     )?;
     report::write_json(
         &dir.join("report.json"),
-        &json!({"lobes": fitter.state().params.len(), "psnr_db": psnr, "seconds": seconds,
+        &json!({"lobes": fitter.state().params.len(), "psnr_db": eval.psnr_db, "rel_l2": eval.rel_l2, "seconds": seconds,
                 "iterations": fitter.state().iteration, "config": fitter.state().config, "history": h}),
     )
 }

@@ -10,6 +10,7 @@ mod demo;
 mod fit;
 mod mix;
 mod poisson;
+mod poisson_demo;
 mod render;
 
 use clap::{Parser, Subcommand};

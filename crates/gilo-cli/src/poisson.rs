@@ -4,9 +4,8 @@ use crate::args::{parse_size, write_json};
 use clap::{Args, Subcommand};
 use gilo_core::io::{read_mixture, write_mixture};
 use gilo_core::{CullPolicy, GiloError};
-use gilo_fit::fit::{Budget, FitConfig};
 use gilo_poisson::boundary::{eval_periodic, read_boundary};
-use gilo_poisson::kernel::{fit_kernel, kernel_domain};
+use gilo_poisson::kernel::{fit_config, fit_kernel, kernel_domain};
 use gilo_poisson::solve::solve;
 use gilo_poisson::{Domain, ReferenceVolume, wos};
 use gilo_raster::render::Backend;
@@ -28,6 +27,8 @@ pub enum PoissonCommand {
     Wos(WosArgs),
     /// The inverse problem: boundary values whose solve matches a target u (kernel fixed).
     Inverse(InverseArgs),
+    /// The whole pipeline on `disk` and `star`: accuracy, WoS, culling, timings, baselines → report.html.
+    Demo(crate::poisson_demo::PoissonDemoArgs),
 }
 
 /// `gilo poisson inverse`.
@@ -83,10 +84,17 @@ pub struct FitArgs {
     #[arg(long)]
     reference: PathBuf,
     /// Lobe budget (the paper uses 1200–3000).
+    #[arg(long, conflicts_with = "target_rel_l2", required_unless_present = "target_rel_l2")]
+    gaussians: Option<usize>,
+    /// Grow the kernel until its relative L2 error against the reference slices falls to this
+    /// (the reference's own Monte Carlo noise is a floor; it is printed).
     #[arg(long)]
-    gaussians: usize,
-    /// Iterations.
+    target_rel_l2: Option<f64>,
+    /// Lobe cap for --target-rel-l2.
     #[arg(long, default_value_t = 3000)]
+    max_gaussians: usize,
+    /// Iterations (each a batch of 8 slices).
+    #[arg(long, default_value_t = 4000)]
     iters: usize,
     /// Seed.
     #[arg(long, default_value_t = 1)]
@@ -173,12 +181,16 @@ pub fn run(cmd: PoissonCommand) -> Result<(), GiloError> {
             gilo_core::io::Format::from_path(&a.output)?;
             let domain = Domain::load(&a.domain)?;
             let reference = ReferenceVolume::load(&a.reference)?;
-            let config = FitConfig {
-                budget: Budget::Lobes(a.gaussians),
-                iterations: a.iters,
-                seed: a.seed,
-                ..Default::default()
-            };
+            let budget = crate::fit::budget(a.gaussians, None, a.target_rel_l2, a.max_gaussians)?;
+            let noise = reference.noise_rel_l2();
+            if a.target_rel_l2.is_some_and(|t| t <= noise) {
+                tracing::warn!(
+                    target = a.target_rel_l2,
+                    noise,
+                    "the target is below the reference's Monte Carlo noise"
+                );
+            }
+            let config = fit_config(budget, a.iters, a.seed);
             let bar = ProgressBar::new(a.iters as u64);
             let (kernel, psnr) = fit_kernel(
                 &domain,
@@ -188,12 +200,17 @@ pub fn run(cmd: PoissonCommand) -> Result<(), GiloError> {
                 &AtomicBool::new(false),
                 &mut |p| {
                     bar.set_position(p.iteration as u64);
-                    bar.set_message(format!("PSNR {}", p.psnr.map_or("-".into(), |v| format!("{v:.2} dB"))));
+                    bar.set_message(format!(
+                        "PSNR {}  relL2 {}  lobes {}",
+                        p.psnr.map_or("-".into(), |v| format!("{v:.2} dB")),
+                        p.rel_l2.map_or("-".into(), |v| format!("{v:.4}")),
+                        p.lobes
+                    ));
                 },
             )?;
             bar.finish_and_clear();
             write_mixture(&a.output, &kernel)?;
-            println!("{}", json!({"lobes": kernel.len(), "psnr_db": psnr}));
+            println!("{}", json!({"lobes": kernel.len(), "psnr_db": psnr, "reference_noise_rel_l2": noise}));
         }
         PoissonCommand::Solve(a) => {
             let kernel = read_mixture(&a.kernel)?;
@@ -219,6 +236,7 @@ pub fn run(cmd: PoissonCommand) -> Result<(), GiloError> {
             write_json(&a.output.with_extension("json"), &json!({"seconds": s.stats.seconds, "walks": s.stats.walks}))?;
             println!("{}", json!({"seconds": s.stats.seconds, "walks_per_second": s.stats.walks_per_second()}));
         }
+        PoissonCommand::Demo(a) => crate::poisson_demo::run(a)?,
         PoissonCommand::Inverse(a) => {
             gilo_core::io::Format::from_path(&a.output)?;
             let kernel = read_mixture(&a.kernel)?;

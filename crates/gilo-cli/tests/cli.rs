@@ -1,19 +1,11 @@
 //! End-to-end tests of the `gilo` binary: every `gilo mix` subcommand on good input, and bad
 //! input giving a message that names the file, exit code 2, no panic and no output file.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::{Command, Output};
 
-fn gilo(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_gilo")).args(args).env("GILO_LOG", "warn").output().unwrap()
-}
-
-fn dir(tag: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("gilo-cli-{tag}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
+mod common;
+use common::{dir, gilo, json};
 
 fn write(d: &Path, name: &str, text: &str) -> String {
     let p = d.join(name);
@@ -28,11 +20,6 @@ const INPUT: &str = r#"{"dim": 1, "gaussians": [{"weight": 2.0, "mean": [0.5], "
 
 fn ok(out: &Output) {
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-}
-
-fn json(out: &Output) -> serde_json::Value {
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    serde_json::from_slice(&out.stdout).unwrap()
 }
 
 #[test]

@@ -21,6 +21,7 @@ use gilo_core::synthetic::Rng;
 use gilo_core::{GiloError, Mixture, Result};
 use gilo_raster::image::Image;
 use gilo_raster::render::{Backend, RenderOptions, render_backward, render_mixture};
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -39,6 +40,34 @@ pub enum Budget {
         /// Lobe cap.
         max_lobes: usize,
     },
+    /// Grow as for `TargetPsnr` until the relative L2 error of the linear values over all slices,
+    /// `‖x̂ − x‖₂ / ‖x‖₂` (masked pixels), falls to `rel_l2`.
+    TargetRelL2 {
+        /// Target relative L2 error.
+        rel_l2: f64,
+        /// Lobe cap.
+        max_lobes: usize,
+    },
+}
+
+impl Budget {
+    /// Whether the evaluated errors meet this budget's target (never for a fixed lobe count).
+    fn reached(&self, e: &Evaluation) -> bool {
+        match *self {
+            Budget::Lobes(_) => false,
+            Budget::TargetPsnr { psnr_db, .. } => e.psnr_db >= psnr_db,
+            Budget::TargetRelL2 { rel_l2, .. } => e.rel_l2 <= rel_l2,
+        }
+    }
+}
+
+/// Errors of the current mixture over all slices.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Evaluation {
+    /// PSNR (dB) of the tone-mapped values, `10 log10(peak² / MSE)`, peak = largest |reference|.
+    pub psnr_db: f64,
+    /// Relative L2 of the linear values, `‖x̂ − x‖₂ / ‖x‖₂`.
+    pub rel_l2: f64,
 }
 
 /// Everything that determines a fit (stored in checkpoints; a resume must match it).
@@ -62,7 +91,7 @@ pub struct FitConfig {
     pub lr_mean: f64,
     /// Cholesky learning rate (log-diagonal and normalised off-diagonal, both unitless).
     pub lr_cholesky: f64,
-    /// Weight learning rate, relative to the initial median |weight|.
+    /// Weight learning rate, in θ of `w = a sinh θ` (a relative rate for |w| ≫ a; see `Params`).
     pub lr_weight: f64,
     /// Final learning-rate factor of the log-linear decay over `iterations`.
     pub lr_final_factor: f64,
@@ -77,6 +106,9 @@ pub struct FitConfig {
     pub merge_relative: f64,
     /// Write a checkpoint every this many iterations (0: never, except on interrupt).
     pub checkpoint_every: usize,
+    /// Slices per optimisation step (drawn with replacement; their gradients are averaged). A
+    /// volume of many slices wants several, so that every lobe sees a gradient often enough.
+    pub batch: usize,
 }
 
 impl Default for FitConfig {
@@ -97,6 +129,7 @@ impl Default for FitConfig {
             prune_relative: 1e-4,
             merge_relative: 1e-4,
             checkpoint_every: 200,
+            batch: 1,
         }
     }
 }
@@ -109,11 +142,14 @@ impl FitConfig {
             Budget::TargetPsnr { psnr_db, max_lobes } if !(psnr_db.is_finite() && max_lobes > 0) => {
                 return bad("the PSNR target must be finite and the lobe cap ≥ 1");
             }
+            Budget::TargetRelL2 { rel_l2, max_lobes } if !(rel_l2.is_finite() && rel_l2 > 0.0 && max_lobes > 0) => {
+                return bad("the relative L2 target must be positive and the lobe cap ≥ 1");
+            }
             _ => {}
         }
         let rates = [self.lr_mean, self.lr_cholesky, self.lr_weight, self.lr_final_factor, self.grow_fraction];
-        if rates.iter().any(|r| !(r.is_finite() && *r > 0.0)) || self.densify_every == 0 {
-            return bad("learning rates, decay, grow fraction and densify interval must be positive");
+        if rates.iter().any(|r| !(r.is_finite() && *r > 0.0)) || self.densify_every == 0 || self.batch == 0 {
+            return bad("learning rates, decay, grow fraction, densify interval and batch must be positive");
         }
         Ok(())
     }
@@ -121,14 +157,14 @@ impl FitConfig {
     fn initial_lobes(&self) -> usize {
         match self.budget {
             Budget::Lobes(n) => n,
-            Budget::TargetPsnr { max_lobes, .. } => max_lobes.min(16),
+            Budget::TargetPsnr { max_lobes, .. } | Budget::TargetRelL2 { max_lobes, .. } => max_lobes.min(16),
         }
     }
 
     fn max_lobes(&self) -> usize {
         match self.budget {
             Budget::Lobes(n) => n,
-            Budget::TargetPsnr { max_lobes, .. } => max_lobes,
+            Budget::TargetPsnr { max_lobes, .. } | Budget::TargetRelL2 { max_lobes, .. } => max_lobes,
         }
     }
 }
@@ -178,6 +214,8 @@ pub struct Progress {
     pub loss: f64,
     /// Last evaluated PSNR (dB).
     pub psnr: Option<f64>,
+    /// Last evaluated relative L2 of the linear values.
+    pub rel_l2: Option<f64>,
     /// Current lobe count.
     pub lobes: usize,
 }
@@ -247,8 +285,8 @@ impl<'a> Fitter<'a> {
                 let target = tone.map(&slice.reference.data);
                 let mut options = RenderOptions::new(slice.reference.width, slice.reference.height, slice.domain);
                 options.backend = backend;
-                // Fit what a pixel integrates: lobes narrower than a pixel must not alias into spikes.
-                options.filter = gilo_raster::frame::Filter::Pixel;
+                // Render as the reference was sampled (pixel averages, or point samples).
+                options.filter = slice.filter;
                 let mean_abs_reference = slice.reference.data.iter().map(|v| v.abs() as f64).sum::<f64>()
                     / slice.reference.data.len().max(1) as f64;
                 Ok(Prepared { slice, target, options, mean_abs_reference })
@@ -282,22 +320,45 @@ impl<'a> Fitter<'a> {
             .ok_or_else(|| GiloError::InvalidArgument(format!("no slice {k}")))
     }
 
-    /// PSNR (dB) of the tone-mapped render against the tone-mapped references, over all slices
-    /// (masked pixels only): `10 log10(peak² / MSE)` with `peak` the largest |reference|.
+    /// PSNR (dB) of the tone-mapped values over all slices (see [`Evaluation`]).
     pub fn psnr(&self) -> Result<f64> {
-        let (mut se, mut count, mut peak) = (0.0f64, 0.0f64, 0.0f64);
-        for k in 0..self.slices.len() {
-            let img = self.render_slice(k)?;
-            let p = &self.slices[k];
-            let c = p.slice.reference.channels;
-            for (i, (&r, &t)) in img.data.iter().zip(&p.target).enumerate() {
-                let m = p.slice.mask.as_ref().map_or(1.0, |m| m[i / c] as f64);
-                se += m * (self.state.config.tone.apply(r) as f64 - t as f64).powi(2);
-                count += m;
-                peak = peak.max(m * t.abs() as f64);
-            }
+        Ok(self.evaluate()?.psnr_db)
+    }
+
+    /// The errors of the current mixture over all slices (masked pixels only), slices rendered
+    /// in parallel and accumulated in slice order.
+    pub fn evaluate(&self) -> Result<Evaluation> {
+        let tone = self.state.config.tone;
+        let sums = (0..self.slices.len())
+            .into_par_iter()
+            .map(|k| {
+                let img = self.render_slice(k)?;
+                let p = &self.slices[k];
+                let c = p.slice.reference.channels;
+                let mut s = [0.0f64; 5]; // tone SE, count, peak, linear SE, linear energy
+                for (i, ((&r, &t), &x)) in img.data.iter().zip(&p.target).zip(&p.slice.reference.data).enumerate() {
+                    let m = p.slice.mask.as_ref().map_or(1.0, |m| m[i / c] as f64);
+                    s[0] += m * (tone.apply(r) as f64 - t as f64).powi(2);
+                    s[1] += m;
+                    s[2] = s[2].max(m * t.abs() as f64);
+                    s[3] += m * (r as f64 - x as f64).powi(2);
+                    s[4] += m * (x as f64).powi(2);
+                }
+                Ok(s)
+            })
+            .collect::<Result<Vec<_>>>()?;
+        let mut t = [0.0f64; 5];
+        for s in sums {
+            t[0] += s[0];
+            t[1] += s[1];
+            t[2] = t[2].max(s[2]);
+            t[3] += s[3];
+            t[4] += s[4];
         }
-        Ok(10.0 * (peak * peak / (se / count.max(1.0)).max(1e-300)).log10())
+        Ok(Evaluation {
+            psnr_db: 10.0 * (t[2] * t[2] / (t[0] / t[1].max(1.0)).max(1e-300)).log10(),
+            rel_l2: (t[3] / t[4].max(f64::MIN_POSITIVE)).sqrt(),
+        })
     }
 
     /// Runs until finished or until `stop` is set; checkpoints go to `checkpoint` (atomically).
@@ -308,7 +369,12 @@ impl<'a> Fitter<'a> {
         progress: &mut dyn FnMut(&Progress),
     ) -> Result<Outcome> {
         let mut rng = Rng::new(self.state.rng);
-        let mut last_psnr = self.state.history.iter().rev().find_map(|h| h.psnr);
+        let mut last = self
+            .state
+            .history
+            .iter()
+            .rev()
+            .find_map(|h| Some(Evaluation { psnr_db: h.psnr?, rel_l2: h.rel_l2.unwrap_or(f64::NAN) }));
         while !self.state.done && self.state.iteration < self.state.config.iterations {
             if stop.load(Ordering::SeqCst) {
                 self.state.rng = rng.state();
@@ -317,19 +383,17 @@ impl<'a> Fitter<'a> {
                 }
                 return Ok(Outcome::Interrupted);
             }
-            let k = rng.below(self.slices.len());
-            let loss_value = self.step(k)?;
+            let batch: Vec<usize> = (0..self.state.config.batch).map(|_| rng.below(self.slices.len())).collect();
+            let loss_value = self.step(&batch)?;
             self.state.iteration += 1;
             let it = self.state.iteration;
             let cfg = self.state.config.clone();
-            let mut psnr = None;
+            let mut evaluation = None;
             if it.is_multiple_of(cfg.densify_every) || it == cfg.iterations {
-                let value = self.psnr()?;
-                psnr = Some(value);
-                last_psnr = psnr;
-                if let Budget::TargetPsnr { psnr_db, .. } = cfg.budget
-                    && value >= psnr_db
-                {
+                let e = self.evaluate()?;
+                evaluation = Some(e);
+                last = Some(e);
+                if cfg.budget.reached(&e) {
                     self.state.done = true;
                 }
                 if !self.state.done && it < cfg.iterations {
@@ -339,7 +403,8 @@ impl<'a> Fitter<'a> {
             self.state.history.push(HistoryPoint {
                 iteration: it,
                 loss: loss_value,
-                psnr,
+                psnr: evaluation.map(|e| e.psnr_db),
+                rel_l2: evaluation.map(|e| e.rel_l2),
                 lobes: self.state.params.len(),
             });
             self.state.rng = rng.state();
@@ -353,7 +418,8 @@ impl<'a> Fitter<'a> {
                 iteration: it,
                 iterations: cfg.iterations,
                 loss: loss_value,
-                psnr: last_psnr,
+                psnr: last.map(|e| e.psnr_db),
+                rel_l2: last.map(|e| e.rel_l2).filter(|v| v.is_finite()),
                 lobes: self.state.params.len(),
             });
         }
@@ -364,15 +430,27 @@ impl<'a> Fitter<'a> {
         Ok(Outcome::Finished)
     }
 
-    /// One optimisation step on slice `k`; returns its loss.
-    fn step(&mut self, k: usize) -> Result<f64> {
-        let p = &self.slices[k];
-        let (value, grads, mean_grad_norms) = slice_loss_and_grad(&self.state.params, p, &self.state.config)?;
+    /// One optimisation step on the mean loss of the slices in `batch` (evaluated in parallel,
+    /// summed in batch order so the result does not depend on scheduling); returns that loss.
+    fn step(&mut self, batch: &[usize]) -> Result<f64> {
+        let per_slice = batch
+            .par_iter()
+            .map(|&k| slice_loss_and_grad(&self.state.params, &self.slices[k], &self.state.config))
+            .collect::<Result<Vec<_>>>()?;
+        let scale = 1.0 / batch.len() as f64;
+        let mut value = 0.0;
+        let mut grads = vec![0.0; self.state.params.data.len()];
+        for (v, g, mean_grad_norms) in per_slice {
+            value += v * scale;
+            for (acc, x) in grads.iter_mut().zip(g) {
+                *acc += x * scale;
+            }
+            for (acc, x) in self.state.grad_accum.iter_mut().zip(mean_grad_norms) {
+                *acc += x;
+            }
+        }
         if grads.iter().any(|g| !g.is_finite()) {
             return Err(GiloError::NonFinite(format!("gradient at iteration {}", self.state.iteration)));
-        }
-        for (acc, g) in self.state.grad_accum.iter_mut().zip(mean_grad_norms) {
-            *acc += g;
         }
         self.state.adam.step(&mut self.state.params.data, &grads)?;
         Ok(value)
@@ -407,7 +485,9 @@ impl<'a> Fitter<'a> {
         let room = cfg.max_lobes().saturating_sub(n);
         let want = match cfg.budget {
             Budget::Lobes(_) => room,
-            Budget::TargetPsnr { .. } => ((n as f64 * cfg.grow_fraction).ceil() as usize).min(room),
+            Budget::TargetPsnr { .. } | Budget::TargetRelL2 { .. } => {
+                ((n as f64 * cfg.grow_fraction).ceil() as usize).min(room)
+            }
         };
         if want > 0 {
             let mut order: Vec<usize> = (0..n).collect();
@@ -425,7 +505,7 @@ impl<'a> Fitter<'a> {
                 keep[i] = false;
             }
             self.state.adam.retain_lobes(&keep, &mut self.state.params.data)?;
-            let child_params = Params::from_mixture(&children)?;
+            let child_params = Params::with_weight_scale(&children, self.state.params.weight_scale)?;
             self.state.adam.append_lobes(&child_params.data, &mut self.state.params.data)?;
         }
         self.state.grad_accum = vec![0.0; self.state.params.len()];
@@ -457,7 +537,8 @@ impl<'a> Fitter<'a> {
             "merged near-duplicate lobes"
         );
         self.state.adam.retain_lobes(&keep, &mut self.state.params.data)?;
-        self.state.adam.append_lobes(&Params::from_mixture(&merged)?.data, &mut self.state.params.data)?;
+        let merged = Params::with_weight_scale(&merged, self.state.params.weight_scale)?;
+        self.state.adam.append_lobes(&merged.data, &mut self.state.params.data)?;
         self.state.grad_accum = vec![0.0; self.state.params.len()];
         Ok(())
     }
@@ -521,15 +602,12 @@ fn slice_loss_and_grad(params: &Params, p: &Prepared, cfg: &FitConfig) -> Result
 }
 
 /// A fresh optimiser for `params`: one group per parameter kind, each decaying log-linearly to
-/// `lr_final_factor` over the run; the weight rate is relative to the median initial |weight|.
+/// `lr_final_factor` over the run (every group's parameters are unitless; see [`Params`]).
 fn new_adam(cfg: &FitConfig, params: &Params) -> Result<Adam> {
     let n = params.len();
-    let mut w: Vec<f64> = params.data[params.group_range(Group::Weight)].iter().map(|x| x.abs()).collect();
-    w.sort_by(f64::total_cmp);
-    let w_scale = w.get(w.len() / 2).copied().filter(|x| *x > 0.0).unwrap_or(1.0);
     let schedule = Schedule::ExponentialTo { final_factor: cfg.lr_final_factor, steps: cfg.iterations as u64 };
     let groups = [
-        ("weight", cfg.lr_weight * w_scale, Group::Weight),
+        ("weight", cfg.lr_weight, Group::Weight),
         ("mean", cfg.lr_mean, Group::Mean),
         ("cholesky", cfg.lr_cholesky, Group::Cholesky),
     ]

@@ -4,6 +4,12 @@
 //! Every parameter vector maps to an SPD covariance, and both kinds of Cholesky parameter are
 //! scale-free, so one learning rate suits them whatever the lobe's size.
 //!
+//! Weights are stored as `θ = asinh(w / a)`, `w = a sinh θ`, with one scale `a` per fit (the
+//! median initial |w|). An optimiser step on θ is additive for |w| ≲ a (a weight may cross zero)
+//! and relative for |w| ≫ a, so a lobe a thousand times brighter than the median is corrected as
+//! quickly as a dim one (with linear weights and a median-relative rate it would take
+//! thousands of steps).
+//!
 //! Storage is grouped (struct-of-arrays): all weights, then all means, then all Cholesky
 //! entries, so each optimiser group is one contiguous range with a fixed per-lobe stride.
 
@@ -30,6 +36,8 @@ pub struct Params {
     pub channels: usize,
     /// Kernel split carried through to the fitted mixture.
     pub out_dim: Option<usize>,
+    /// The weight scale `a` of `w = a sinh θ`.
+    pub weight_scale: f64,
     /// The parameter vector.
     pub data: Vec<f64>,
 }
@@ -46,14 +54,27 @@ pub enum Group {
 }
 
 impl Params {
-    /// Parameters of `m` (its covariances must be SPD).
+    /// Parameters of `m` (its covariances must be SPD), with the weight scale its median |w|
+    /// (1 if every weight is 0).
     pub fn from_mixture(m: &Mixture) -> Result<Self> {
+        let mut w: Vec<f64> = m.weights().iter().map(|x| x.abs()).filter(|x| *x > 0.0).collect();
+        w.sort_by(f64::total_cmp);
+        Self::with_weight_scale(m, w.get(w.len() / 2).copied().unwrap_or(1.0))
+    }
+
+    /// Parameters of `m` with the weight scale `a` (positive and finite).
+    pub fn with_weight_scale(m: &Mixture, a: f64) -> Result<Self> {
+        if !(a.is_finite() && a > 0.0) {
+            return Err(GiloError::InvalidArgument(format!("weight scale {a} must be positive and finite")));
+        }
         let (d, c, n) = (m.dim(), m.channels(), m.len());
         let t = tri_len(d);
         let mut data = vec![0.0; n * (c + d + t)];
         let (w, rest) = data.split_at_mut(n * c);
         let (mu, ch) = rest.split_at_mut(n * d);
-        w.copy_from_slice(m.weights());
+        for (theta, x) in w.iter_mut().zip(m.weights()) {
+            *theta = (x / a).asinh();
+        }
         mu.copy_from_slice(m.means());
         let mut l = [0.0; MAX_DIM * MAX_DIM];
         for (i, lobe) in m.lobes().enumerate() {
@@ -68,7 +89,7 @@ impl Params {
                 }
             }
         }
-        Ok(Self { dim: d, channels: c, out_dim: m.out_dim(), data })
+        Ok(Self { dim: d, channels: c, out_dim: m.out_dim(), weight_scale: a, data })
     }
 
     /// Number of lobes.
@@ -126,7 +147,8 @@ impl Params {
         let mut m = Mixture::new(d, c)?;
         m.set_out_dim(self.out_dim)?;
         let (wr, mr) = (self.group_range(Group::Weight), self.group_range(Group::Mean));
-        let (w, mu) = (&self.data[wr], &self.data[mr]);
+        let w: Vec<f64> = self.data[wr].iter().map(|t| self.weight_scale * t.sinh()).collect();
+        let mu = &self.data[mr];
         let mut l = [0.0; MAX_DIM * MAX_DIM];
         let mut cov = [0.0; MAX_DIM * MAX_DIM];
         for i in 0..self.len() {
@@ -144,14 +166,17 @@ impl Params {
     }
 
     /// Chain rule from mixture gradients (`∂L/∂w`, `∂L/∂μ`, symmetric `∂L/∂Σ` with off-diagonal
-    /// entries treated as independent) to parameter gradients: `∂L/∂L = 2 Ḡ L` on the lower
-    /// triangle, then `∂L/∂u_ij = L_jj ∂L/∂L_ij` and `∂L/∂s_j = Σ_{i≥j} L_ij ∂L/∂L_ij`.
+    /// entries treated as independent) to parameter gradients: `∂L/∂θ = a cosh θ ∂L/∂w`;
+    /// `∂L/∂L = 2 Ḡ L` on the lower triangle, then `∂L/∂u_ij = L_jj ∂L/∂L_ij` and
+    /// `∂L/∂s_j = Σ_{i≥j} L_ij ∂L/∂L_ij`.
     pub fn backward(&self, grad: &MixtureGrad) -> Vec<f64> {
         let (d, t) = (self.dim, tri_len(self.dim));
         let mut out = vec![0.0; self.data.len()];
         let (wr, mr, cr) =
             (self.group_range(Group::Weight), self.group_range(Group::Mean), self.group_range(Group::Cholesky));
-        out[wr].copy_from_slice(&grad.weight);
+        for ((o, g), t) in out[wr.clone()].iter_mut().zip(&grad.weight).zip(&self.data[wr]) {
+            *o = g * self.weight_scale * t.cosh();
+        }
         out[mr].copy_from_slice(&grad.mean);
         let mut l = [0.0; MAX_DIM * MAX_DIM];
         for i in 0..self.len() {
@@ -189,8 +214,8 @@ impl Params {
 
     /// Appends the lobes of `other` (same dim and channels).
     pub fn append(&mut self, other: &Params) -> Result<()> {
-        if (other.dim, other.channels) != (self.dim, self.channels) {
-            return Err(GiloError::Dimension("appending parameters of another shape".into()));
+        if (other.dim, other.channels, other.weight_scale) != (self.dim, self.channels, self.weight_scale) {
+            return Err(GiloError::Dimension("appending parameters of another shape or weight scale".into()));
         }
         let mut data = Vec::with_capacity(self.data.len() + other.data.len());
         for g in [Group::Weight, Group::Mean, Group::Cholesky] {

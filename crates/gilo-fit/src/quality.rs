@@ -136,6 +136,18 @@ pub struct QualityRow {
     /// The brightest reference pixel's distance (pixels) to the nearest lobe mean whose
     /// standard deviation is at most 3 pixels, if any: the sun survives as a compact lobe.
     pub sun_lobe_distance_px: Option<f64>,
+    /// Whether the map has a sun at all: at most [`SUN_MAX_PIXELS`] pixels above half the peak.
+    pub has_sun: bool,
+}
+
+/// A map "has a sun" when at most this many pixels exceed half its peak (summed channels).
+pub const SUN_MAX_PIXELS: usize = 16;
+
+/// Whether `image` has a compact peak (a sun): see [`SUN_MAX_PIXELS`].
+pub fn has_sun(image: &Image) -> bool {
+    let sums: Vec<f32> = image.data.chunks_exact(image.channels).map(|px| px.iter().sum()).collect();
+    let peak = sums.iter().fold(0.0f32, |a, b| a.max(*b));
+    peak > 0.0 && sums.iter().filter(|v| **v > 0.5 * peak).count() <= SUN_MAX_PIXELS
 }
 
 /// Distance (pixels) from the brightest pixel of `image` (domain [0,1]²) to the nearest lobe of
@@ -187,5 +199,6 @@ pub fn compare_with_baseline(
         baseline_rel_l2: rel_l2(&base, image)?,
         seconds,
         sun_lobe_distance_px: compact_lobe_near_peak(image, &m, 3.0),
+        has_sun: has_sun(image),
     })
 }

@@ -16,6 +16,8 @@ pub struct HistoryPoint {
     pub loss: f64,
     /// PSNR (dB) over all slices, of the tone-mapped values, when evaluated.
     pub psnr: Option<f64>,
+    /// Relative L2 of the linear values over all slices, when evaluated.
+    pub rel_l2: Option<f64>,
     /// Lobes at that iteration.
     pub lobes: usize,
 }
@@ -99,27 +101,95 @@ pub fn write_html(
     images: &[(&str, &str)],
     rows: &[(String, String)],
 ) -> Result<()> {
-    let located = |e: std::io::Error| GiloError::Io(e).in_file(path);
-    let mut f = AtomicFile::create(path).map_err(located)?;
-    let mut html = format!(
-        "<!doctype html><html><head><meta charset='utf-8'><title>{title}</title><style>\
-         body{{font-family:sans-serif;margin:24px}}figure{{display:inline-block;margin:8px;vertical-align:top}}\
-         img{{image-rendering:pixelated;max-width:520px;border:1px solid #ccc}}table{{border-collapse:collapse}}\
-         td{{border:1px solid #ccc;padding:3px 8px}}</style></head><body><h1>{title}</h1>"
-    );
-    html += "<table>";
-    for (k, v) in rows {
-        html += &format!("<tr><td>{k}</td><td>{v}</td></tr>");
+    let mut page = HtmlPage::new(title);
+    page.key_values(rows).figures(figures).images(images);
+    page.write(path)
+}
+
+/// A self-contained HTML report built section by section, written atomically.
+#[derive(Debug, Clone)]
+pub struct HtmlPage {
+    html: String,
+}
+
+/// Escapes `&`, `<` and `>` for HTML text.
+fn escape(text: &str) -> String {
+    text.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;")
+}
+
+impl HtmlPage {
+    /// A page with a title and the report style.
+    pub fn new(title: &str) -> Self {
+        let title = escape(title);
+        Self {
+            html: format!(
+                "<!doctype html><html><head><meta charset='utf-8'><title>{title}</title><style>\
+                 body{{font-family:sans-serif;margin:24px}}figure{{display:inline-block;margin:8px;vertical-align:top}}\
+                 img{{image-rendering:pixelated;max-width:520px;border:1px solid #ccc}}table{{border-collapse:collapse;margin:8px 0}}\
+                 td,th{{border:1px solid #ccc;padding:3px 8px;text-align:right}}</style></head><body><h1>{title}</h1>"
+            ),
+        }
     }
-    html += "</table><div>";
-    for fig in figures {
-        html += &format!("<figure>{fig}</figure>");
+
+    /// A section heading.
+    pub fn heading(&mut self, text: &str) -> &mut Self {
+        self.html += &format!("<h2>{}</h2>", escape(text));
+        self
     }
-    html += "</div><div>";
-    for (caption, src) in images {
-        html += &format!("<figure><img src='{src}'><figcaption>{caption}</figcaption></figure>");
+
+    /// A paragraph of text.
+    pub fn paragraph(&mut self, text: &str) -> &mut Self {
+        self.html += &format!("<p>{}</p>", escape(text));
+        self
     }
-    html += "</div></body></html>\n";
-    f.write_all(html.as_bytes()).map_err(located)?;
-    f.commit().map_err(located)
+
+    /// A two-column table of `(name, value)` rows.
+    pub fn key_values(&mut self, rows: &[(String, String)]) -> &mut Self {
+        let rows: Vec<Vec<String>> = rows.iter().map(|(k, v)| vec![k.clone(), v.clone()]).collect();
+        self.table(&[], &rows)
+    }
+
+    /// A table with a header row (omitted when empty).
+    pub fn table(&mut self, header: &[&str], rows: &[Vec<String>]) -> &mut Self {
+        self.html += "<table>";
+        if !header.is_empty() {
+            self.html +=
+                &format!("<tr>{}</tr>", header.iter().map(|h| format!("<th>{}</th>", escape(h))).collect::<String>());
+        }
+        for row in rows {
+            self.html +=
+                &format!("<tr>{}</tr>", row.iter().map(|c| format!("<td>{}</td>", escape(c))).collect::<String>());
+        }
+        self.html += "</table>";
+        self
+    }
+
+    /// A row of figures (SVG markup, inserted as is).
+    pub fn figures(&mut self, figures: &[String]) -> &mut Self {
+        self.html += "<div>";
+        for fig in figures {
+            self.html += &format!("<figure>{fig}</figure>");
+        }
+        self.html += "</div>";
+        self
+    }
+
+    /// A row of captioned images (paths relative to the page).
+    pub fn images(&mut self, images: &[(&str, &str)]) -> &mut Self {
+        self.html += "<div>";
+        for (caption, src) in images {
+            self.html += &format!("<figure><img src='{src}'><figcaption>{}</figcaption></figure>", escape(caption));
+        }
+        self.html += "</div>";
+        self
+    }
+
+    /// Writes the page atomically.
+    pub fn write(&self, path: &Path) -> Result<()> {
+        let located = |e: std::io::Error| GiloError::Io(e).in_file(path);
+        let mut f = AtomicFile::create(path).map_err(located)?;
+        f.write_all(self.html.as_bytes()).map_err(located)?;
+        f.write_all(b"</body></html>\n").map_err(located)?;
+        f.commit().map_err(located)
+    }
 }

@@ -7,6 +7,7 @@
 
 use crate::slice::SliceSpec;
 use gilo_core::{GiloError, Result};
+use gilo_raster::frame::Filter;
 use gilo_raster::image::Image;
 
 /// One reference slice.
@@ -20,6 +21,10 @@ pub struct Slice {
     pub mask: Option<Vec<f32>>,
     /// World rectangle `[x0, y0, x1, y1]` of the kept coordinates (render convention).
     pub domain: [f64; 4],
+    /// How the reference pixels were sampled, and so how the fit renders: `Pixel` for pixel
+    /// averages (images; lobes narrower than a pixel must not alias into spikes), `Point` for
+    /// values at pixel centres (a Walk-on-Spheres estimate per pixel).
+    pub filter: Filter,
 }
 
 /// A source of reference slices for fitting an N-d mixture.
@@ -67,6 +72,7 @@ impl Slicer for ImageSlicer {
             reference: self.image.clone(),
             mask: None,
             domain: [0.0, 0.0, 1.0, 1.0],
+            filter: Filter::Pixel,
         })
     }
     fn bounds(&self) -> Vec<[f64; 2]> {
@@ -76,11 +82,14 @@ impl Slicer for ImageSlicer {
 
 /// A stack of K 2D images over a world rectangle (default `[0, 1]²`); slice k sits at
 /// `z = (k + ½)/K` and is fitted through conditioning the 3D mixture at that z (MATH.md §3).
-/// This is the Poisson kernel's path.
+/// This is the Poisson kernel's path. A periodic volume (z on a closed curve) is fitted as the
+/// period-1 extension in z: each slice sees the lobes' images at z ± 1 too.
 pub struct VolumeSlicer {
     slices: Vec<Image>,
     masks: Option<Vec<Vec<f32>>>,
     domain: [f64; 4],
+    periodic: bool,
+    filter: Filter,
 }
 
 impl VolumeSlicer {
@@ -96,7 +105,7 @@ impl VolumeSlicer {
         {
             return Err(GiloError::Dimension("one W×H mask per slice is required".into()));
         }
-        Ok(Self { slices, masks, domain: [0.0, 0.0, 1.0, 1.0] })
+        Ok(Self { slices, masks, domain: [0.0, 0.0, 1.0, 1.0], periodic: false, filter: Filter::Pixel })
     }
 
     /// The same stack over the world rectangle `[x0, y0, x1, y1]` (render convention).
@@ -107,6 +116,18 @@ impl VolumeSlicer {
         }
         self.domain = domain;
         Ok(self)
+    }
+
+    /// The same stack with z periodic (period 1) or not.
+    pub fn with_periodic_z(mut self, periodic: bool) -> Self {
+        self.periodic = periodic;
+        self
+    }
+
+    /// The same stack with pixels sampled by `filter` (default `Pixel`: pixel averages).
+    pub fn with_filter(mut self, filter: Filter) -> Self {
+        self.filter = filter;
+        self
     }
 
     /// The z coordinate of slice `k`.
@@ -131,11 +152,13 @@ impl Slicer for VolumeSlicer {
             .get(index)
             .ok_or_else(|| GiloError::InvalidArgument(format!("slice {index} of {}", self.slices.len())))?
             .clone();
+        let spec = SliceSpec::condition(3, &[2], &[self.z(index)])?;
         Ok(Slice {
-            spec: SliceSpec::condition(3, &[2], &[self.z(index)])?,
+            spec: if self.periodic { spec.periodic(1.0)? } else { spec },
             reference,
             mask: self.masks.as_ref().map(|m| m[index].clone()),
             domain: self.domain,
+            filter: self.filter,
         })
     }
     fn bounds(&self) -> Vec<[f64; 2]> {

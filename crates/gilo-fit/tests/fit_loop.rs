@@ -116,11 +116,63 @@ fn target_psnr_grows_the_model_and_stops() {
 }
 
 #[test]
+fn target_rel_l2_grows_the_model_and_stops() {
+    let mut rng = Rng::new(6);
+    let reference = render(&truth_2d(&mut rng, 40, 1), 48, 32);
+    let slicer = ImageSlicer::new(reference).unwrap();
+    let cfg = quick(Budget::TargetRelL2 { rel_l2: 0.03, max_lobes: 64 }, 2000);
+    let mut fitter = Fitter::new(&slicer, cfg, Backend::Cpu).unwrap();
+    fitter.run(None, &no_stop(), &mut |_| {}).unwrap();
+    let state = fitter.state();
+    let last = state.history.iter().rev().find_map(|h| h.rel_l2).unwrap();
+    assert!(state.iteration < 2000, "stopped at the target, not the cap");
+    assert!(last <= 0.03 && (fitter.evaluate().unwrap().rel_l2 - last).abs() < 1e-12, "rel L2 {last}");
+    assert!(state.params.len() > 16 && state.params.len() <= 64, "grew to {}", state.params.len());
+    let bad = FitConfig { budget: Budget::TargetRelL2 { rel_l2: -1.0, max_lobes: 4 }, ..Default::default() };
+    assert!(Fitter::new(&slicer, bad, Backend::Cpu).is_err());
+}
+
+/// A volume periodic in z: a lobe straddling z = 0 shows in the first and the last slices, and a
+/// periodic fit matches both with one lobe set.
+#[test]
+fn periodic_volume_fit_wraps_z() {
+    let mut truth = Mixture::new(3, 1).unwrap();
+    truth.push(&[0.04], &[0.4, 0.5, 0.02], &[0.01, 0.0, 0.0, 0.0, 0.01, 0.0, 0.0, 0.0, 0.06 * 0.06]).unwrap();
+    truth.push(&[0.03], &[0.6, 0.4, 0.5], &[0.012, 0.002, 0.0, 0.002, 0.008, 0.0, 0.0, 0.0, 0.1 * 0.1]).unwrap();
+    let k = 8;
+    let slices: Vec<Image> = (0..k)
+        .map(|i| {
+            let z = (i as f64 + 0.5) / k as f64;
+            let mut sum = Mixture::new(2, 1).unwrap();
+            for shift in [-1.0, 0.0, 1.0] {
+                sum.extend_from(&ops::condition_on(&truth, &[2], &[z + shift]).unwrap()).unwrap();
+            }
+            render(&sum, 32, 32)
+        })
+        .collect();
+    let last_energy: f32 = slices[k - 1].data.iter().sum();
+    assert!(last_energy > 0.1 * slices[0].data.iter().sum::<f32>(), "the lobe wraps into the last slice");
+    let slicer = VolumeSlicer::new(slices, None).unwrap().with_periodic_z(true);
+    let cfg = FitConfig { batch: 4, ..quick(Budget::Lobes(6), 500) };
+    let mut fitter = Fitter::new(&slicer, cfg, Backend::Cpu).unwrap();
+    let before = fitter.evaluate().unwrap();
+    fitter.run(None, &no_stop(), &mut |_| {}).unwrap();
+    let after = fitter.evaluate().unwrap();
+    assert!(
+        after.rel_l2 < 0.15 && after.rel_l2 < 0.5 * before.rel_l2,
+        "rel L2 {:.3} → {:.3}",
+        before.rel_l2,
+        after.rel_l2
+    );
+}
+
+#[test]
 fn interrupted_fit_resumes_bit_identically() {
     let mut rng = Rng::new(5);
     let reference = render(&truth_2d(&mut rng, 6, 2), 40, 24);
     let slicer = ImageSlicer::new(reference).unwrap();
-    let cfg = quick(Budget::TargetPsnr { psnr_db: 60.0, max_lobes: 40 }, 120);
+    // Batches of two slices (of one image) run in parallel; the sum order keeps the bits fixed.
+    let cfg = FitConfig { batch: 2, ..quick(Budget::TargetPsnr { psnr_db: 60.0, max_lobes: 40 }, 120) };
     let dir = std::env::temp_dir().join(format!("gilo-fit-resume-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let ckpt = dir.join("fit.checkpoint.json");
@@ -167,4 +219,38 @@ fn bad_configurations_and_inputs_are_rejected() {
     let mut f = Fitter::new(&slicer, quick(Budget::Lobes(3), 20), Backend::Cpu).unwrap();
     f.run(None, &no_stop(), &mut |_| {}).unwrap();
     assert!(f.mixture().unwrap().weights().iter().all(|w| w.is_finite()));
+}
+
+/// Issue 4's studio failure, in miniature: an HDR map with bright soft boxes (plateaus of 100
+/// and 300) and a sun (10⁴) over a dim background. Fitted in the log1p tone, the linear error
+/// must stay small: no compact lobe may absorb a plateau and overshoot it.
+#[test]
+fn hdr_plateaus_are_fitted_without_overshoot() {
+    let (w, h) = (64usize, 32usize);
+    let mut data = vec![0.0f32; w * h];
+    for y in 0..h {
+        for x in 0..w {
+            let v = &mut data[y * w + x];
+            *v = 0.05 + 0.1 * (y as f32 / h as f32);
+            if (10..18).contains(&x) && (8..13).contains(&y) {
+                *v = 100.0;
+            }
+            if (40..44).contains(&x) && (20..26).contains(&y) {
+                *v = 300.0;
+            }
+        }
+    }
+    data[5 * w + 55] = 1e4;
+    let reference = Image::from_data(w as u32, h as u32, 1, data).unwrap();
+    let slicer = ImageSlicer::new(reference.clone()).unwrap();
+    let cfg = FitConfig { tone: Tone::Log1p, ..quick(Budget::Lobes(30), 800) };
+    let mut fitter = Fitter::new(&slicer, cfg, Backend::Cpu).unwrap();
+    fitter.run(None, &no_stop(), &mut |_| {}).unwrap();
+    let fitted = fitter.render_slice(0).unwrap();
+    let rel = gilo_fit::quality::rel_l2(&fitted, &reference).unwrap();
+    let peak_box =
+        (10..18).flat_map(|x| (8..13).map(move |y| (x, y))).map(|(x, y)| fitted.data[y * w + x]).fold(0.0f32, f32::max);
+    eprintln!("linear rel L2 {rel:.4}, plateau peak {peak_box:.1}");
+    assert!(rel < 0.3, "linear rel L2 {rel}");
+    assert!(peak_box < 200.0, "the 100-plateau reads up to {peak_box}");
 }

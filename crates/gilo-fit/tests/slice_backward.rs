@@ -62,7 +62,7 @@ impl Probe {
 fn check(m: &Mixture, spec: &SliceSpec, rng: &mut Rng) {
     let params = Params::from_mixture(m).unwrap();
     let (sliced, cache) = slice_forward(m, spec).unwrap();
-    let probe = Probe::new(rng, m.len(), spec.keep.len(), m.channels());
+    let probe = Probe::new(rng, sliced.len(), spec.keep.len(), m.channels());
     let g_mix = slice_backward(m, &cache, &probe.grad()).unwrap();
     let analytic = params.backward(&g_mix);
     let f = |p: &Params| probe.value(&slice_forward(&p.to_mixture().unwrap(), spec).unwrap().0);
@@ -92,6 +92,42 @@ fn conditioning_backward_matches_finite_differences_for_every_split() {
             check(&m, &SliceSpec::condition(d, &fixed, &values).unwrap(), &mut rng);
         }
     }
+}
+
+#[test]
+fn periodic_conditioning_backward_matches_finite_differences() {
+    let mut rng = Rng::new(15);
+    for d in 2..=4usize {
+        let m = random_mixture(&mut rng, 3, d, 2);
+        for fixed in 0..d {
+            let spec = SliceSpec::condition(d, &[fixed], &[rng.uniform(-0.6, 0.6)]).unwrap().periodic(1.0).unwrap();
+            let (sliced, _) = slice_forward(&m, &spec).unwrap();
+            assert_eq!(sliced.len(), 3 * m.len(), "every image of these wide lobes is significant");
+            check(&m, &spec, &mut rng);
+        }
+    }
+}
+
+#[test]
+fn periodic_slice_is_the_sum_of_shifted_slices() {
+    let mut rng = Rng::new(16);
+    let mut m = random_mixture(&mut rng, 4, 3, 1);
+    // A narrow lobe far from the wrap: its images are dropped as negligible.
+    m.push(&[1.0], &[0.0, 0.0, 0.5], &[0.1, 0.0, 0.0, 0.0, 0.1, 0.0, 0.0, 0.0, 1e-3]).unwrap();
+    let v = 0.45;
+    let spec = SliceSpec::condition(3, &[2], &[v]).unwrap().periodic(1.0).unwrap();
+    let (periodic, _) = slice_forward(&m, &spec).unwrap();
+    assert_eq!(periodic.len(), 3 * 4 + 1);
+    for p in [[0.1, -0.2], [-0.4, 0.3], [0.0, 0.0]] {
+        let direct: f64 = [v - 1.0, v, v + 1.0]
+            .iter()
+            .map(|&z| slice_forward(&m, &SliceSpec::condition(3, &[2], &[z]).unwrap()).unwrap().0.eval(&p).unwrap()[0])
+            .sum();
+        let ours = periodic.eval(&p).unwrap()[0];
+        assert!((ours - direct).abs() < 1e-12 * (1.0 + direct.abs()), "{ours} vs {direct}");
+    }
+    assert!(SliceSpec::condition(3, &[1, 2], &[0.0, 0.0]).unwrap().periodic(1.0).is_err());
+    assert!(SliceSpec::condition(3, &[2], &[0.0]).unwrap().periodic(0.0).is_err());
 }
 
 #[test]

@@ -59,6 +59,55 @@ pub fn closed_form_image(g: &(dyn Fn(f64) -> f64 + Sync), width: u32, height: u3
     Image::from_data(width, height, 1, data)
 }
 
+/// The closed form on the W×H grid over [`BBOX`] for boundary values tabulated at
+/// `z_k = k/n` (`samples[k] = g(z_k)`), by the periodic trapezoid rule
+/// `u = (1/n) Σ_k P(r, θ, z_k) g(z_k)`: cheap for a `g` of many lobes, and accurate while the
+/// spacing `1/n` resolves both `g` and `P(r, θ, ·)`, whose width is about `(1 − r)/2π`. Pixels
+/// with centres at `r ≥ 1` are 0.
+pub fn closed_form_image_tabulated(samples: &[f64], width: u32, height: u32) -> Result<Image> {
+    if samples.is_empty() || samples.iter().any(|v| !v.is_finite()) {
+        return Err(gilo_core::GiloError::InvalidArgument(
+            "the tabulated boundary values must be finite and non-empty".into(),
+        ));
+    }
+    let grid = PixelGrid::new(width, height, BBOX)?;
+    let n = samples.len() as f64;
+    let data = (0..grid.len())
+        .into_par_iter()
+        .map(|p| {
+            let c = grid.centre_of(p);
+            let (r, theta) = (c[0].hypot(c[1]), c[1].atan2(c[0]));
+            if r >= 1.0 {
+                return 0.0;
+            }
+            let u: f64 = samples.iter().enumerate().map(|(k, g)| poisson_kernel(r, theta, k as f64 / n) * g).sum();
+            (u / n) as f32
+        })
+        .collect();
+    Image::from_data(width, height, 1, data)
+}
+
+/// Relative L2 error `‖u − exact‖ / ‖exact‖` over the pixels of the W×H grid on [`BBOX`] whose
+/// centres lie within `radius` of the origin (the r ≤ 0.95 metric).
+pub fn rel_l2_within(u: &Image, exact: &Image, radius: f64) -> Result<f64> {
+    if (u.width, u.height, u.channels) != (exact.width, exact.height, exact.channels) || u.channels != 1 {
+        return Err(gilo_core::GiloError::InvalidArgument(format!(
+            "rel_l2_within: a {}x{}x{} image against a {}x{}x{} reference",
+            u.width, u.height, u.channels, exact.width, exact.height, exact.channels
+        )));
+    }
+    let grid = PixelGrid::new(u.width, u.height, BBOX)?;
+    let (mut num, mut den) = (0.0, 0.0);
+    for p in 0..grid.len() {
+        let c = grid.centre_of(p);
+        if c[0].hypot(c[1]) <= radius {
+            num += (f64::from(u.data[p]) - f64::from(exact.data[p])).powi(2);
+            den += f64::from(exact.data[p]).powi(2);
+        }
+    }
+    Ok((num / den.max(f64::MIN_POSITIVE)).sqrt())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -76,6 +125,22 @@ mod tests {
             let b = direct(&g, r, th, 200_000);
             assert!((a - b).abs() < 1e-8, "r={r} θ={th}: {a} vs {b}");
         }
+    }
+
+    #[test]
+    fn tabulated_closed_form_matches_the_adaptive_one() {
+        let g = |z: f64| (-(z - 0.3f64).powi(2) / (2.0 * 0.02f64.powi(2))).exp() - 0.5 * (TAU * z).sin();
+        let samples: Vec<f64> = (0..8192).map(|k| g(k as f64 / 8192.0)).collect();
+        let a = closed_form_image(&g, 24, 24).unwrap();
+        let b = closed_form_image_tabulated(&samples, 24, 24).unwrap();
+        let grid = PixelGrid::new(24, 24, BBOX).unwrap();
+        for p in 0..grid.len() {
+            let c = grid.centre_of(p);
+            if c[0].hypot(c[1]) <= 0.95 {
+                assert!((a.data[p] - b.data[p]).abs() < 1e-5, "pixel {p}: {} vs {}", a.data[p], b.data[p]);
+            }
+        }
+        assert!(closed_form_image_tabulated(&[], 4, 4).is_err());
     }
 
     #[test]

@@ -3,17 +3,62 @@
 
 use crate::reference::ReferenceVolume;
 use gilo_core::{Mixture, Result};
-use gilo_fit::fit::{FitConfig, Fitter};
+use gilo_fit::fit::{Budget, FitConfig, Fitter};
 use gilo_fit::slicer::VolumeSlicer;
+use gilo_fit::tone::Tone;
 use gilo_raster::render::Backend;
 use serde_json::json;
 use std::sync::atomic::AtomicBool;
 
 /// The reference volume as a slicer: slice b at `z = (b + ½)/B`, masked to the interior, over
-/// the domain's bounding box.
+/// the domain's bounding box, with the point filter (WoS estimates P at pixel centres), and
+/// periodic in z on closed boundaries (so that the solve's periodic wrap of `g` meets a kernel
+/// fitted to the same extension).
 pub fn kernel_slicer(reference: &ReferenceVolume) -> Result<VolumeSlicer> {
     let masks = vec![reference.mask.clone(); reference.slices.len()];
-    VolumeSlicer::new(reference.slices.clone(), Some(masks))?.with_domain(reference.bbox)
+    Ok(VolumeSlicer::new(reference.slices.clone(), Some(masks))?
+        .with_domain(reference.bbox)?
+        .with_periodic_z(reference.periodic)
+        .with_filter(gilo_raster::frame::Filter::Point))
+}
+
+/// The fit settings that suit a Poisson kernel: linear values (the solve is linear in P), and
+/// batches of 8 slices per step, so that every lobe's z extent sees a gradient often enough.
+pub fn fit_config(budget: Budget, iterations: usize, seed: u64) -> FitConfig {
+    FitConfig { budget, iterations, seed, tone: Tone::Linear, batch: 8, ..Default::default() }
+}
+
+/// How a kernel is made from scratch: the WoS reference and the fit.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct KernelRecipe {
+    /// Reference pixels per side.
+    pub res: u32,
+    /// Reference z bins.
+    pub z_bins: usize,
+    /// Walks per pixel.
+    pub walks: u32,
+    /// Lobes.
+    pub lobes: usize,
+    /// Fit iterations (each a batch of slices).
+    pub iterations: usize,
+    /// Seed of the reference and the fit.
+    pub seed: u64,
+}
+
+/// The recipe of the demo kernels shipped with `gilo poisson demo` (both domains).
+pub const DEMO_RECIPE: KernelRecipe =
+    KernelRecipe { res: 64, z_bins: 128, walks: 16000, lobes: 1200, iterations: 4000, seed: 1 };
+
+/// Makes a kernel by `recipe`: the WoS reference, then [`fit_kernel`] with [`fit_config`].
+pub fn make_kernel(
+    domain: &crate::domain::Domain,
+    recipe: &KernelRecipe,
+    progress: &mut dyn FnMut(&gilo_fit::fit::Progress),
+) -> Result<(Mixture, f64)> {
+    let reference =
+        crate::wos::harmonic_measure(domain, recipe.res, recipe.res, recipe.z_bins, recipe.walks, recipe.seed)?;
+    let config = fit_config(Budget::Lobes(recipe.lobes), recipe.iterations, recipe.seed);
+    fit_kernel(domain, &reference, config, Backend::Cpu, &AtomicBool::new(false), progress)
 }
 
 /// Fits the kernel; the result is a kernel with out_dim 2 (x, y) and input z, with the fit's

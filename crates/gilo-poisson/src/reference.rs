@@ -99,6 +99,23 @@ impl ReferenceVolume {
         self.slices.iter().map(|s| f64::from(s.data[p])).collect()
     }
 
+    /// The Monte Carlo noise of the density as a relative L2 figure, `√(Σ Var P_b / Σ P_b²)`
+    /// over interior pixels and bins, with the multinomial `Var P_b ≈ P_b B / N`: a fit cannot
+    /// meaningfully match the reference more closely than this.
+    pub fn noise_rel_l2(&self) -> f64 {
+        let scale = self.z_bins as f64 / f64::from(self.walks.max(1));
+        let (mut var, mut energy) = (0.0, 0.0);
+        for s in &self.slices {
+            for (p, m) in s.data.iter().zip(&self.mask) {
+                if *m != 0.0 {
+                    var += f64::from(*p) * scale;
+                    energy += f64::from(*p).powi(2);
+                }
+            }
+        }
+        (var / energy.max(f64::MIN_POSITIVE)).sqrt()
+    }
+
     /// The reference solution `u(x) = Σ_b P_b(x) g(z_b) Δz` (midpoint rule in `z`), 0 outside.
     pub fn integrate(&self, g: &dyn Fn(f64) -> f64) -> Image {
         let gz: Vec<f64> = (0..self.z_bins).map(|b| g(self.z_of(b)) * self.dz()).collect();

@@ -177,7 +177,7 @@ fn run_pixels<A: Send>(
     if stats.capped > 0 {
         tracing::warn!(capped = stats.capped, walks = stats.walks, "WoS walks hit the step cap of {}", opts.max_steps);
     }
-    tracing::info!(
+    tracing::debug!(
         walks = stats.walks,
         steps_per_walk = stats.steps_per_walk(),
         walks_per_s = stats.walks_per_second(),

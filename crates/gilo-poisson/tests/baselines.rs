@@ -19,16 +19,7 @@ fn reference() -> ReferenceVolume {
 
 /// Relative L2 error over the pixels with `r ≤ 0.9`.
 fn rel_l2(a: &Image, exact: &Image) -> f64 {
-    let grid = gilo_poisson::PixelGrid::new(a.width, a.height, [-1.0, -1.0, 1.0, 1.0]).unwrap();
-    let (mut num, mut den) = (0.0, 0.0);
-    for p in 0..grid.len() {
-        let c = grid.centre_of(p);
-        if c[0].hypot(c[1]) <= 0.9 {
-            num += (f64::from(a.data[p]) - f64::from(exact.data[p])).powi(2);
-            den += f64::from(exact.data[p]).powi(2);
-        }
-    }
-    (num / den).sqrt()
+    gilo_poisson::disk::rel_l2_within(a, exact, 0.9).unwrap()
 }
 
 #[test]

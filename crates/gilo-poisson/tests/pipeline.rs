@@ -3,9 +3,9 @@
 //! r ≤ 0.95; culling keeps the error within its recorded bound; the WoS baseline agrees.
 
 use gilo_core::{CullPolicy, Mixture};
-use gilo_fit::fit::{Budget, FitConfig};
+use gilo_fit::fit::Budget;
 use gilo_poisson::boundary::eval_periodic;
-use gilo_poisson::kernel::{fit_kernel, kernel_domain};
+use gilo_poisson::kernel::{fit_config, fit_kernel, kernel_domain};
 use gilo_poisson::solve::solve;
 use gilo_poisson::{Domain, disk, wos};
 use gilo_raster::image::Image;
@@ -26,25 +26,14 @@ fn lobes(spec: &[(f64, f64, f64)]) -> Mixture {
 fn disk_error(u: &Image, g: &Mixture) -> f64 {
     let f = |z: f64| eval_periodic(g, z).unwrap();
     let exact = disk::closed_form_image(&f, N, N).unwrap();
-    let (mut num, mut den) = (0.0, 0.0);
-    for j in 0..N {
-        for i in 0..N {
-            let (x, y) = (-1.0 + (i as f64 + 0.5) * 2.0 / N as f64, -1.0 + (j as f64 + 0.5) * 2.0 / N as f64);
-            if (x * x + y * y).sqrt() <= 0.95 {
-                let k = (j * N + i) as usize;
-                num += (u.data[k] as f64 - exact.data[k] as f64).powi(2);
-                den += (exact.data[k] as f64).powi(2);
-            }
-        }
-    }
-    (num / den).sqrt()
+    disk::rel_l2_within(u, &exact, 0.95).unwrap()
 }
 
 #[test]
 fn disk_pipeline_against_the_closed_form() {
     let domain = Domain::builtin("disk").unwrap();
     let reference = wos::harmonic_measure(&domain, 48, 48, 32, 1000, 1).unwrap();
-    let config = FitConfig { budget: Budget::Lobes(300), iterations: 1500, seed: 1, ..Default::default() };
+    let config = fit_config(Budget::Lobes(300), 800, 1);
     let (kernel, psnr) =
         fit_kernel(&domain, &reference, config, Backend::Cpu, &AtomicBool::new(false), &mut |_| {}).unwrap();
     assert_eq!((kernel.dim(), kernel.out_dim(), kernel.len()), (3, Some(2), 300));
@@ -66,7 +55,7 @@ fn disk_pipeline_against_the_closed_form() {
             "{name}: rel L2 {err:.4} (culled {err_culled:.4}, kept {}/{}); kernel PSNR {psnr:.2} dB; apply {:.2e} s, splat {:.2e} s",
             culled.stats.pairs_kept, culled.stats.pairs_total, s.seconds.0, s.seconds.1
         );
-        assert!(err.is_finite() && err < 0.25, "{name}: rel L2 {err}");
+        assert!(err.is_finite() && err < 0.08, "{name}: rel L2 {err}");
         assert!((err_culled - err).abs() < 0.01, "{name}: culling changed the error {err} → {err_culled}");
     }
     // The Monte Carlo baseline agrees with the closed form to within its noise.

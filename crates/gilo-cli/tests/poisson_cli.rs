@@ -1,0 +1,232 @@
+//! `gilo poisson ...` end to end: reference → fit (budget and rel-L2 target) → solve (JSON and
+//! CSV boundaries) → WoS → inverse; bad input naming the file; the shipped disk kernel meeting
+//! the ≤ 2% target on unseen boundary values; and `gilo poisson demo` writing its report.
+
+use gilo_core::{CullPolicy, Mixture};
+use gilo_poisson::boundary::eval_periodic;
+use gilo_poisson::solve::solve;
+use gilo_poisson::{Domain, disk};
+use gilo_raster::render::Backend;
+use std::path::Path;
+
+mod common;
+use common::{dir, gilo, json};
+
+fn path(d: &Path, name: &str) -> String {
+    d.join(name).display().to_string()
+}
+
+const BOUNDARY: &str = r#"{"dim": 1, "gaussians": [{"weight": 0.3, "mean": [0.25], "cov": [[0.004]]}]}"#;
+
+#[test]
+fn every_poisson_subcommand_runs_end_to_end() {
+    let d = dir("poisson-ok");
+    let (reference, kernel, grown) = (path(&d, "ref.safetensors"), path(&d, "k.json"), path(&d, "grown.safetensors"));
+    let r = json(&gilo(&[
+        "poisson",
+        "reference",
+        "--domain",
+        "disk",
+        "--res",
+        "20",
+        "--z-bins",
+        "16",
+        "--walks",
+        "300",
+        "-o",
+        &reference,
+    ]));
+    assert!(r["walks_per_second"].as_f64().unwrap() > 0.0);
+    let f = json(&gilo(&[
+        "poisson",
+        "fit",
+        "--domain",
+        "disk",
+        "--reference",
+        &reference,
+        "--gaussians",
+        "40",
+        "--iters",
+        "60",
+        "-o",
+        &kernel,
+    ]));
+    assert_eq!(f["lobes"], 40);
+    let noise = f["reference_noise_rel_l2"].as_f64().unwrap();
+    assert!(noise > 0.05 && noise < 1.0, "300 walks over 16 bins are noisy: {noise}");
+    // A relative-L2 target grows the kernel from a few lobes, within the cap.
+    let g = json(&gilo(&[
+        "poisson",
+        "fit",
+        "--domain",
+        "disk",
+        "--reference",
+        &reference,
+        "--target-rel-l2",
+        "0.6",
+        "--max-gaussians",
+        "48",
+        "--iters",
+        "400",
+        "-o",
+        &grown,
+    ]));
+    let lobes = g["lobes"].as_u64().unwrap();
+    assert!((16..=48).contains(&lobes), "{lobes}");
+
+    let boundary = path(&d, "g.json");
+    std::fs::write(&boundary, BOUNDARY).unwrap();
+    let csv = path(&d, "g.csv");
+    std::fs::write(
+        &csv,
+        (0..64).map(|k| format!("{},{}\n", k as f64 / 64.0, (k as f64 / 10.0).sin())).collect::<String>(),
+    )
+    .unwrap();
+    for (b, extra) in [(&boundary, None), (&csv, Some(["--cull-mass", "1e-6"]))] {
+        let out = path(&d, "u.exr");
+        let mut args = vec!["poisson", "solve", "--kernel", &kernel, "--boundary", b, "--size", "32x32", "-o", &out];
+        args.extend(extra.iter().flatten());
+        let s = json(&gilo(&args));
+        assert!(s["output_lobes"].as_u64().unwrap() > 0);
+        assert!(Path::new(&out).exists() && d.join("u.png").exists());
+    }
+    let wos = path(&d, "wos.exr");
+    let w = json(&gilo(&[
+        "poisson",
+        "wos",
+        "--domain",
+        "disk",
+        "--boundary",
+        &boundary,
+        "--size",
+        "24x24",
+        "--walks",
+        "16",
+        "-o",
+        &wos,
+    ]));
+    assert!(w["seconds"].as_f64().unwrap() > 0.0);
+    let inv = path(&d, "inv.json");
+    let i = json(&gilo(&[
+        "poisson", "inverse", "--kernel", &kernel, "--target", &wos, "--lobes", "6", "--iters", "30", "-o", &inv,
+    ]));
+    assert!(i["loss_last"].as_f64().unwrap() <= i["loss_first"].as_f64().unwrap());
+    assert!(Path::new(&inv).exists());
+}
+
+#[test]
+fn bad_poisson_input_names_the_file_and_exits_2() {
+    let d = dir("poisson-bad");
+    let missing = path(&d, "missing.safetensors");
+    let out = path(&d, "k.json");
+    let cases: Vec<(Vec<String>, String)> = vec![
+        (
+            ["poisson", "reference", "--domain", "no-such-shape", "-o", &out].map(String::from).to_vec(),
+            "no-such-shape".into(),
+        ),
+        (
+            ["poisson", "fit", "--domain", "disk", "--reference", &missing, "--gaussians", "4", "-o", &out]
+                .map(String::from)
+                .to_vec(),
+            "missing.safetensors".into(),
+        ),
+        (
+            {
+                let bad = path(&d, "bad.csv");
+                std::fs::write(&bad, "0.1,1\nzero,2\n").unwrap();
+                let kernel = path(&d, "k0.json");
+                std::fs::write(&kernel, r#"{"dim": 3, "out_dim": 2, "gaussians": []}"#).unwrap();
+                ["poisson", "solve", "--kernel", &kernel, "--boundary", &bad, "-o", &path(&d, "u.exr")]
+                    .map(String::from)
+                    .to_vec()
+            },
+            "k0.json".into(),
+        ),
+    ];
+    for (args, needle) in cases {
+        let args: Vec<&str> = args.iter().map(String::as_str).collect();
+        let o = gilo(&args);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
+        assert!(err.contains(&needle), "{args:?}: {err}");
+        assert!(!err.contains("panicked"), "{err}");
+    }
+    assert!(!Path::new(&out).exists());
+}
+
+fn lobes(spec: &[(f64, f64, f64)]) -> Mixture {
+    let mut g = Mixture::new(1, 1).unwrap();
+    for &(w, m, s) in spec {
+        g.push(&[w], &[m], &[s * s]).unwrap();
+    }
+    g
+}
+
+/// The shipped demo kernel against the closed form, on boundary values it was not fitted to.
+#[test]
+fn shipped_disk_kernel_meets_the_two_percent_target() {
+    let file = Path::new(env!("CARGO_MANIFEST_DIR")).join("data/poisson_disk_kernel.safetensors");
+    let kernel = gilo_core::io::read_mixture(&file).unwrap();
+    let domain = Domain::builtin("disk").unwrap();
+    let cases = [
+        ("wide lobe", lobes(&[(1.0, 0.3, 0.1)])),
+        ("narrow spike", lobes(&[(0.2, 0.7, 0.02)])),
+        ("sum of several", lobes(&[(0.5, 0.1, 0.05), (-0.3, 0.45, 0.08), (0.8, 0.8, 0.04), (0.2, 0.98, 0.03)])),
+        ("wrap-around spike", lobes(&[(0.3, 0.995, 0.025)])),
+    ];
+    for size in [64u32, 128] {
+        for (name, g) in &cases {
+            let f = |z: f64| eval_periodic(g, z).unwrap();
+            let exact = disk::closed_form_image(&f, size, size).unwrap();
+            let s = solve(&kernel, g, &domain, (size, size), &CullPolicy::NONE, Backend::Cpu).unwrap();
+            let err = disk::rel_l2_within(&s.image, &exact, 0.95).unwrap();
+            println!("{size}² {name}: rel L2 {err:.4}");
+            assert!(err <= 0.02, "{size}² {name}: rel L2 {err}");
+        }
+    }
+}
+
+#[test]
+fn demo_writes_a_complete_report() {
+    let d = dir("poisson-demo");
+    let out = d.join("demo");
+    let o = gilo(&[
+        "poisson",
+        "demo",
+        "--out",
+        &out.display().to_string(),
+        "--size",
+        "40",
+        "--reference-walks",
+        "128",
+        "--timing-sizes",
+        "32,64",
+    ]);
+    let summary = json(&o);
+    assert!(summary["seconds"].as_f64().unwrap() > 0.0);
+    let report: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("report.json")).unwrap()).unwrap();
+    for domain in ["disk", "star"] {
+        let r = &report[domain];
+        let accuracy = r["accuracy"].as_array().unwrap();
+        assert_eq!(accuracy.len(), 3);
+        for case in accuracy {
+            let err = case["rel_l2"].as_f64().unwrap();
+            assert!(err.is_finite() && err < 0.5, "{domain}: {case}");
+            let ratio = case["equal_error_time_ratio"].as_f64().unwrap();
+            // On the disk the reference is exact, so WoS needs more than our time to match us.
+            assert!(ratio.is_finite() && (domain == "star" || ratio > 1.0), "{domain}: {case}");
+        }
+        let culling = r["culling"].as_array().unwrap();
+        assert_eq!(culling.len(), 4);
+        assert!(culling[1]["kept_fraction"].as_f64().unwrap() < 1.0);
+        assert!(r["timings"].as_array().unwrap().len() >= 8);
+        assert_eq!(r["baselines"].as_array().unwrap().len(), 3);
+        for f in
+            ["case0_ours.png", "case0_wos.png", "case0_reference.png", "case0_error_ours.png", "case2_error_wos.png"]
+        {
+            assert!(out.join(domain).join(f).exists(), "{domain}/{f}");
+        }
+    }
+    let html = std::fs::read_to_string(out.join("report.html")).unwrap();
+    assert!(html.contains("<svg") && html.contains("disk/case1_ours.png") && !html.contains("NaN"));
+}
