@@ -192,7 +192,7 @@ pub fn run(cmd: PoissonCommand) -> Result<(), GiloError> {
             }
             let config = fit_config(budget, a.iters, a.seed);
             let bar = ProgressBar::new(a.iters as u64);
-            let (kernel, psnr) = fit_kernel(
+            let (kernel, eval) = fit_kernel(
                 &domain,
                 &reference,
                 config,
@@ -210,7 +210,11 @@ pub fn run(cmd: PoissonCommand) -> Result<(), GiloError> {
             )?;
             bar.finish_and_clear();
             write_mixture(&a.output, &kernel)?;
-            println!("{}", json!({"lobes": kernel.len(), "psnr_db": psnr, "reference_noise_rel_l2": noise}));
+            println!(
+                "{}",
+                json!({"lobes": kernel.len(), "psnr_db": eval.psnr_db, "rel_l2": eval.rel_l2,
+                                  "reference_noise_rel_l2": noise})
+            );
         }
         PoissonCommand::Solve(a) => {
             let kernel = read_mixture(&a.kernel)?;

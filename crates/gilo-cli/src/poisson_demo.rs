@@ -19,7 +19,7 @@ use gilo_poisson::baselines::VertexBaseline;
 use gilo_poisson::baselines::gauss1d::Gaussians1d;
 use gilo_poisson::baselines::haar::HaarTopK;
 use gilo_poisson::boundary::eval_periodic;
-use gilo_poisson::kernel::{DEMO_RECIPE, kernel_domain, make_kernel};
+use gilo_poisson::kernel::{demo_recipe, kernel_domain, make_kernel};
 use gilo_poisson::solve::{Solution, solve};
 use gilo_poisson::{Domain, disk, wos};
 use gilo_raster::image::Image;
@@ -330,33 +330,56 @@ impl DomainRun<'_> {
         Ok(json!(out))
     }
 
-    /// Solve times for 1/10/100/500 input lobes at 256² and 1024², CPU and GPU.
+    /// Solve times for 1/10/100/500 input lobes at the timing sizes, CPU and wgpu. CPU runs are
+    /// medians of 3 up to 256², single runs above. On a software adapter (lavapipe), a case whose
+    /// CPU time exceeds 1 s is not run: its cell gives the estimate from the lavapipe/CPU ratio
+    /// measured at that size, so the demo stays within its time budget.
     fn timings(&mut self) -> Result<Value, GiloError> {
         let policy = CullPolicy { mass_eps: Some(1e-6), sigma_k: None };
+        let adapter = match gilo_raster::gpu::context() {
+            gilo_raster::gpu::Availability::Ready(ctx) => Some((ctx.info.name.clone(), ctx.is_software())),
+            gilo_raster::gpu::Availability::Unavailable(why) => {
+                tracing::warn!(%why, "no wgpu adapter: CPU timings only");
+                None
+            }
+        };
         let (mut rows, mut out) = (Vec::new(), Vec::new());
-        for n in [1usize, 10, 100, 500] {
-            let g = random_input(n, 9)?;
-            for &size in &self.args.timing_sizes {
-                let mut row = vec![n.to_string(), format!("{size}²")];
-                for backend in [Backend::Cpu, Backend::Gpu] {
-                    match timed(3, || self.solve(&g, size, &policy, backend)) {
-                        Ok((s, t)) => {
-                            row.push(format!("{:.2} ms ({:.2} apply)", 1e3 * t, 1e3 * s.seconds.0));
-                            out.push(json!({"input_lobes": n, "size": size, "backend": backend.to_string(),
-                                "seconds": t, "apply_seconds": s.seconds.0, "output_lobes": s.output.len()}));
-                        }
-                        Err(e) => {
-                            tracing::warn!(%backend, error = %e, "skipping the timing");
-                            row.push("unavailable".into());
-                        }
+        for &size in &self.args.timing_sizes {
+            let mut gpu_ratio: Option<f64> = None;
+            for n in [1usize, 10, 100, 500] {
+                let g = random_input(n, 9)?;
+                let runs = if size <= 256 { 3 } else { 1 };
+                let (s, t_cpu) = timed(runs, || self.solve(&g, size, &policy, Backend::Cpu))?;
+                let mut row = vec![
+                    n.to_string(),
+                    format!("{size}²"),
+                    s.output.len().to_string(),
+                    format!("{:.2} ms", 1e3 * t_cpu),
+                ];
+                let mut t_gpu = None;
+                match &adapter {
+                    None => row.push("no adapter".into()),
+                    Some((_, true)) if t_cpu > 1.0 => row.push(gpu_ratio.map_or("skipped".into(), |r| {
+                        format!("skipped (≈{:.0} s at the measured {r:.0}× of CPU)", r * t_cpu)
+                    })),
+                    Some(_) => {
+                        let (_, t) = timed(1, || self.solve(&g, size, &policy, Backend::Gpu))?;
+                        gpu_ratio = Some(t / t_cpu);
+                        t_gpu = Some(t);
+                        row.push(format!("{:.2} ms", 1e3 * t));
                     }
                 }
+                out.push(json!({"input_lobes": n, "size": size, "output_lobes": s.output.len(),
+                    "cpu_seconds": t_cpu, "apply_seconds": s.seconds.0, "gpu_seconds": t_gpu}));
                 rows.push(row);
             }
         }
-        self.page.heading(&format!("{}: solve time (apply + splat, mass culling 1e-6, median of 3)", self.name));
-        self.page.table(&["input lobes", "size", "CPU", "wgpu (adapter)"], &rows);
-        Ok(json!(out))
+        let adapter_name = adapter
+            .as_ref()
+            .map_or("none".to_string(), |(n, sw)| format!("{n}{}", if *sw { ", software" } else { "" }));
+        self.page.heading(&format!("{}: solve time (apply + splat, mass culling 1e-6)", self.name));
+        self.page.table(&["input lobes", "size", "output lobes", "CPU", &format!("wgpu ({adapter_name})")], &rows);
+        Ok(json!({"adapter": adapter_name, "rows": out}))
     }
 
     /// Haar top-K and K 1D Gaussians per vertex at the kernel's float count.
@@ -417,7 +440,7 @@ pub fn run(a: PoissonDemoArgs) -> Result<(), GiloError> {
         let domain = Domain::builtin(name)?;
         let kernel = if a.refit {
             bar.set_message(format!("{name}: reference and fit"));
-            let (kernel, _) = make_kernel(&domain, &DEMO_RECIPE, &mut |_| {})?;
+            let (kernel, _) = make_kernel(&domain, &demo_recipe(name), &mut |_| {})?;
             gilo_core::io::write_mixture(&a.out.join(format!("{name}_kernel.safetensors")), &kernel)?;
             kernel
         } else {

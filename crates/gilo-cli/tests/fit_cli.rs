@@ -68,6 +68,24 @@ fn sigint_then_resume_matches_an_uninterrupted_fit() {
 }
 
 #[test]
+fn target_rel_l2_fit_reports_the_error_it_reached() {
+    let dir = std::env::temp_dir().join(format!("gilo-fitrel-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let input = reference(&dir);
+    let out = dir.join("o.json").display().to_string();
+    let args =
+        ["fit", "image", &input, "--target-rel-l2", "0.05", "--max-gaussians", "24", "--iters", "600", "-o", &out];
+    let o = Command::new(env!("CARGO_BIN_EXE_gilo")).args(args).env("GILO_LOG", "warn").output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let summary: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let (rel, lobes) = (summary["rel_l2"].as_f64().unwrap(), summary["lobes"].as_u64().unwrap());
+    assert!(rel <= 0.05 || lobes == 24, "stopped at rel L2 {rel} with {lobes} lobes");
+    let m = read_mixture(Path::new(&out)).unwrap();
+    assert_eq!(m.len() as u64, lobes);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
 fn fit_bad_input_exits_2() {
     let dir = std::env::temp_dir().join(format!("gilo-fitbad-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
@@ -80,6 +98,7 @@ fn fit_bad_input_exits_2() {
         vec!["fit", "image", "missing.png", "--gaussians", "4", "-o", &out],
         vec!["fit", "image", junk.to_str().unwrap(), "-o", &out],
         vec!["fit", "image", junk.to_str().unwrap(), "--gaussians", "4", "--resume", "-o", &out],
+        vec!["fit", "image", junk.to_str().unwrap(), "--gaussians", "4", "--target-rel-l2", "0.1", "-o", &out],
     ] {
         let o = Command::new(bin).args(&args).env("GILO_LOG", "warn").output().unwrap();
         let err = String::from_utf8_lossy(&o.stderr);

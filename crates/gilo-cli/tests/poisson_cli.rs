@@ -219,7 +219,7 @@ fn demo_writes_a_complete_report() {
         let culling = r["culling"].as_array().unwrap();
         assert_eq!(culling.len(), 4);
         assert!(culling[1]["kept_fraction"].as_f64().unwrap() < 1.0);
-        assert!(r["timings"].as_array().unwrap().len() >= 8);
+        assert_eq!(r["timings"]["rows"].as_array().unwrap().len(), 8);
         assert_eq!(r["baselines"].as_array().unwrap().len(), 3);
         for f in
             ["case0_ours.png", "case0_wos.png", "case0_reference.png", "case0_error_ours.png", "case2_error_wos.png"]

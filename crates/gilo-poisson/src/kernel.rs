@@ -3,7 +3,7 @@
 
 use crate::reference::ReferenceVolume;
 use gilo_core::{Mixture, Result};
-use gilo_fit::fit::{Budget, FitConfig, Fitter};
+use gilo_fit::fit::{Budget, Evaluation, FitConfig, Fitter};
 use gilo_fit::slicer::VolumeSlicer;
 use gilo_fit::tone::Tone;
 use gilo_raster::render::Backend;
@@ -45,16 +45,21 @@ pub struct KernelRecipe {
     pub seed: u64,
 }
 
-/// The recipe of the demo kernels shipped with `gilo poisson demo` (both domains).
-pub const DEMO_RECIPE: KernelRecipe =
-    KernelRecipe { res: 64, z_bins: 128, walks: 16000, lobes: 1200, iterations: 4000, seed: 1 };
+/// The recipe of the demo kernels shipped with `gilo poisson demo`: 1200 lobes from 128 z bins
+/// of 16000 walks per pixel, on a 64² grid for the disk and 128² for the star's thin arms.
+/// Reference resolution mattered most in the measurements: at 48² the disk missed 2% along the
+/// axes, where pixel centres sit closest to the boundary.
+pub fn demo_recipe(domain_name: &str) -> KernelRecipe {
+    let res = if domain_name == "star" { 128 } else { 64 };
+    KernelRecipe { res, z_bins: 128, walks: 16000, lobes: 1200, iterations: 4000, seed: 1 }
+}
 
 /// Makes a kernel by `recipe`: the WoS reference, then [`fit_kernel`] with [`fit_config`].
 pub fn make_kernel(
     domain: &crate::domain::Domain,
     recipe: &KernelRecipe,
     progress: &mut dyn FnMut(&gilo_fit::fit::Progress),
-) -> Result<(Mixture, f64)> {
+) -> Result<(Mixture, Evaluation)> {
     let reference =
         crate::wos::harmonic_measure(domain, recipe.res, recipe.res, recipe.z_bins, recipe.walks, recipe.seed)?;
     let config = fit_config(Budget::Lobes(recipe.lobes), recipe.iterations, recipe.seed);
@@ -62,7 +67,8 @@ pub fn make_kernel(
 }
 
 /// Fits the kernel; the result is a kernel with out_dim 2 (x, y) and input z, with the fit's
-/// provenance in its metadata. `progress` sees (iteration, PSNR, lobes).
+/// provenance in its metadata, and its errors against the reference slices. `progress` sees
+/// each iteration.
 pub fn fit_kernel(
     domain: &crate::domain::Domain,
     reference: &ReferenceVolume,
@@ -70,22 +76,22 @@ pub fn fit_kernel(
     backend: Backend,
     stop: &AtomicBool,
     progress: &mut dyn FnMut(&gilo_fit::fit::Progress),
-) -> Result<(Mixture, f64)> {
+) -> Result<(Mixture, Evaluation)> {
     let slicer = kernel_slicer(reference)?;
     let mut fitter = Fitter::new(&slicer, config.clone(), backend)?;
     fitter.run(None, stop, progress)?;
-    let psnr = fitter.psnr()?;
+    let eval = fitter.evaluate()?;
     let mut kernel = fitter.mixture()?;
     kernel.set_out_dim(Some(2))?;
     kernel.meta.insert(
         "provenance".into(),
         json!({"operation": "poisson kernel fit", "seed": config.seed, "iterations": fitter.state().iteration,
-               "psnr_db": psnr, "reference": {"width": reference.width, "height": reference.height,
+               "psnr_db": eval.psnr_db, "rel_l2": eval.rel_l2, "reference": {"width": reference.width, "height": reference.height,
                "z_bins": reference.z_bins, "walks": reference.walks, "seed": reference.seed}}),
     );
     kernel.meta.insert("domain".into(), json!(domain.to_json()));
     kernel.meta.insert("periodic".into(), json!(reference.periodic));
-    Ok((kernel, psnr))
+    Ok((kernel, eval))
 }
 
 /// The domain a fitted kernel was made for (stored in its metadata by [`fit_kernel`]).

@@ -34,7 +34,7 @@ fn disk_pipeline_against_the_closed_form() {
     let domain = Domain::builtin("disk").unwrap();
     let reference = wos::harmonic_measure(&domain, 48, 48, 32, 1000, 1).unwrap();
     let config = fit_config(Budget::Lobes(300), 800, 1);
-    let (kernel, psnr) =
+    let (kernel, eval) =
         fit_kernel(&domain, &reference, config, Backend::Cpu, &AtomicBool::new(false), &mut |_| {}).unwrap();
     assert_eq!((kernel.dim(), kernel.out_dim(), kernel.len()), (3, Some(2), 300));
     assert_eq!(kernel_domain(&kernel).unwrap().bbox(), domain.bbox());
@@ -52,8 +52,8 @@ fn disk_pipeline_against_the_closed_form() {
                 .unwrap();
         let err_culled = disk_error(&culled.image, g);
         println!(
-            "{name}: rel L2 {err:.4} (culled {err_culled:.4}, kept {}/{}); kernel PSNR {psnr:.2} dB; apply {:.2e} s, splat {:.2e} s",
-            culled.stats.pairs_kept, culled.stats.pairs_total, s.seconds.0, s.seconds.1
+            "{name}: rel L2 {err:.4} (culled {err_culled:.4}, kept {}/{}); kernel PSNR {:.2} dB; apply {:.2e} s, splat {:.2e} s",
+            culled.stats.pairs_kept, culled.stats.pairs_total, eval.psnr_db, s.seconds.0, s.seconds.1
         );
         assert!(err.is_finite() && err < 0.08, "{name}: rel L2 {err}");
         assert!((err_culled - err).abs() < 0.01, "{name}: culling changed the error {err} → {err_culled}");

@@ -195,7 +195,7 @@ fn engine(backend: Backend) -> Result<Engine> {
             Availability::Unavailable(why) => Err(gpu::gpu_error(why)),
         },
         Backend::Auto => match gpu::context() {
-            Availability::Ready(ctx) if ctx.info.device_type != wgpu::DeviceType::Cpu => Ok(Engine::Gpu(ctx)),
+            Availability::Ready(ctx) if !ctx.is_software() => Ok(Engine::Gpu(ctx)),
             Availability::Ready(ctx) => {
                 tracing::warn!(
                     adapter = %ctx.info.name,

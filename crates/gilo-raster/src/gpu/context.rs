@@ -71,6 +71,14 @@ pub struct GpuContext {
     pub lock: Mutex<()>,
 }
 
+impl GpuContext {
+    /// Whether the adapter is a software rasteriser (llvmpipe/lavapipe, WARP): correct, but
+    /// slower than the CPU path.
+    pub fn is_software(&self) -> bool {
+        self.info.device_type == wgpu::DeviceType::Cpu
+    }
+}
+
 /// A binding entry: `None` for a uniform, `Some(read_only)` for a storage buffer.
 fn layout(device: &wgpu::Device, label: &str, kinds: &[Option<bool>]) -> wgpu::BindGroupLayout {
     let entries: Vec<wgpu::BindGroupLayoutEntry> = kinds
