@@ -18,7 +18,7 @@ use gilo_fit::report::{HtmlPage, svg_plot};
 use gilo_poisson::baselines::VertexBaseline;
 use gilo_poisson::baselines::gauss1d::Gaussians1d;
 use gilo_poisson::baselines::haar::HaarTopK;
-use gilo_poisson::boundary::eval_periodic;
+use gilo_poisson::boundary::{eval_periodic, held_out_cases};
 use gilo_poisson::kernel::{demo_recipe, kernel_domain, make_kernel};
 use gilo_poisson::solve::{Solution, solve};
 use gilo_poisson::{Domain, disk, wos};
@@ -53,24 +53,6 @@ pub struct PoissonDemoArgs {
     timing_sizes: Vec<u32>,
 }
 
-fn lobes(spec: &[(f64, f64, f64)]) -> Result<Mixture, GiloError> {
-    let mut g = Mixture::new(1, 1)?;
-    for &(w, m, s) in spec {
-        g.push(&[w], &[m], &[s * s])?;
-    }
-    Ok(g)
-}
-
-/// The unseen boundary conditions of the issue: a wide lobe, a narrow spike, a sum of several
-/// (one of them across the wrap at z = 0).
-pub fn unseen_cases() -> Result<Vec<(&'static str, Mixture)>, GiloError> {
-    Ok(vec![
-        ("wide lobe", lobes(&[(1.0, 0.3, 0.1)])?),
-        ("narrow spike", lobes(&[(0.2, 0.7, 0.02)])?),
-        ("sum of several", lobes(&[(0.5, 0.1, 0.05), (-0.3, 0.45, 0.08), (0.8, 0.8, 0.04), (0.2, 0.98, 0.03)])?),
-    ])
-}
-
 /// `n` random narrow input lobes (the culling ablation's input), seeded.
 fn random_input(n: usize, seed: u64) -> Result<Mixture, GiloError> {
     let mut rng = Rng::new(seed);
@@ -80,10 +62,6 @@ fn random_input(n: usize, seed: u64) -> Result<Mixture, GiloError> {
         g.push(&[rng.uniform(-0.2, 1.0) / n as f64 * 20.0], &[rng.uniform(0.0, 1.0)], &[s * s])?;
     }
     Ok(g)
-}
-
-fn embedded_kernel(name: &str, bytes: &[u8]) -> Result<Mixture, GiloError> {
-    crate::demo::embedded(name, bytes)
 }
 
 /// Relative L2 over the pixels where `mask` is set (interior, and r ≤ 0.95 on the disk).
@@ -195,7 +173,7 @@ impl DomainRun<'_> {
         let mut out = Vec::new();
         let mut plot: Vec<(String, Vec<(f64, f64)>)> = Vec::new();
         let mut images: Vec<(String, String)> = Vec::new();
-        for (k, (case, g)) in unseen_cases()?.into_iter().enumerate() {
+        for (k, (case, g)) in held_out_cases()?.into_iter().enumerate() {
             let r = reference(&self.domain, self.is_disk(), &g, size, self.args.reference_walks, &mask)?;
             let (ours, t_ours) = timed(5, || self.solve(&g, size, &policy, Backend::Cpu))?;
             let err = rel_l2(&ours.image, &r.image, &mask);
@@ -397,7 +375,7 @@ impl DomainRun<'_> {
             (format!("Haar top-{k_haar} per vertex ({nv}×{nv})"), haar.floats(), vec![]),
             (format!("{k_gauss} 1D Gaussians per vertex ({nv}×{nv})"), gauss.floats(), vec![]),
         ];
-        let cases = unseen_cases()?;
+        let cases = held_out_cases()?;
         for (_, g) in &cases {
             let r = reference(&self.domain, self.is_disk(), g, res, self.args.reference_walks, &mask)?;
             let f = |z: f64| eval_periodic(g, z).unwrap_or(0.0);
@@ -444,7 +422,7 @@ pub fn run(a: PoissonDemoArgs) -> Result<(), GiloError> {
             gilo_core::io::write_mixture(&a.out.join(format!("{name}_kernel.safetensors")), &kernel)?;
             kernel
         } else {
-            embedded_kernel(&format!("{name}_kernel.safetensors"), bytes)?
+            crate::demo::embedded(&format!("{name}_kernel.safetensors"), bytes)?
         };
         if kernel_domain(&kernel)?.bbox() != domain.bbox() {
             return Err(GiloError::Format(format!("the {name} kernel was fitted for another domain")));

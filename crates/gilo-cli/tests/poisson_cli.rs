@@ -2,8 +2,8 @@
 //! CSV boundaries) → WoS → inverse; bad input naming the file; the shipped disk kernel meeting
 //! the ≤ 2% target on unseen boundary values; and `gilo poisson demo` writing its report.
 
-use gilo_core::{CullPolicy, Mixture};
-use gilo_poisson::boundary::eval_periodic;
+use gilo_core::CullPolicy;
+use gilo_poisson::boundary::{eval_periodic, held_out_cases, lobes_1d};
 use gilo_poisson::solve::solve;
 use gilo_poisson::{Domain, disk};
 use gilo_raster::render::Backend;
@@ -18,59 +18,29 @@ fn path(d: &Path, name: &str) -> String {
 
 const BOUNDARY: &str = r#"{"dim": 1, "gaussians": [{"weight": 0.3, "mean": [0.25], "cov": [[0.004]]}]}"#;
 
+/// Runs `gilo` with the space-separated `fixed` words followed by `extra` (paths), and parses
+/// its JSON summary.
+fn run(fixed: &str, extra: &[&str]) -> serde_json::Value {
+    let args: Vec<&str> = fixed.split_whitespace().chain(extra.iter().copied()).collect();
+    json(&gilo(&args))
+}
+
 #[test]
 fn every_poisson_subcommand_runs_end_to_end() {
     let d = dir("poisson-ok");
     let (reference, kernel, grown) = (path(&d, "ref.safetensors"), path(&d, "k.json"), path(&d, "grown.safetensors"));
-    let r = json(&gilo(&[
-        "poisson",
-        "reference",
-        "--domain",
-        "disk",
-        "--res",
-        "20",
-        "--z-bins",
-        "16",
-        "--walks",
-        "300",
-        "-o",
-        &reference,
-    ]));
+    let r = run("poisson reference --domain disk --res 20 --z-bins 16 --walks 300 -o", &[&reference]);
     assert!(r["walks_per_second"].as_f64().unwrap() > 0.0);
-    let f = json(&gilo(&[
-        "poisson",
-        "fit",
-        "--domain",
-        "disk",
-        "--reference",
-        &reference,
-        "--gaussians",
-        "40",
-        "--iters",
-        "60",
-        "-o",
-        &kernel,
-    ]));
+    let f = run("poisson fit --domain disk --gaussians 40 --iters 60 --reference", &[&reference, "-o", &kernel]);
     assert_eq!(f["lobes"], 40);
     let noise = f["reference_noise_rel_l2"].as_f64().unwrap();
     assert!(noise > 0.05 && noise < 1.0, "300 walks over 16 bins are noisy: {noise}");
+    assert!(f["rel_l2"].as_f64().unwrap() >= 0.5 * noise, "a fit cannot beat the reference's noise by much");
     // A relative-L2 target grows the kernel from a few lobes, within the cap.
-    let g = json(&gilo(&[
-        "poisson",
-        "fit",
-        "--domain",
-        "disk",
-        "--reference",
-        &reference,
-        "--target-rel-l2",
-        "0.6",
-        "--max-gaussians",
-        "48",
-        "--iters",
-        "400",
-        "-o",
-        &grown,
-    ]));
+    let g = run(
+        "poisson fit --domain disk --target-rel-l2 0.6 --max-gaussians 48 --iters 400 --reference",
+        &[&reference, "-o", &grown],
+    );
     let lobes = g["lobes"].as_u64().unwrap();
     assert!((16..=48).contains(&lobes), "{lobes}");
 
@@ -91,25 +61,10 @@ fn every_poisson_subcommand_runs_end_to_end() {
         assert!(Path::new(&out).exists() && d.join("u.png").exists());
     }
     let wos = path(&d, "wos.exr");
-    let w = json(&gilo(&[
-        "poisson",
-        "wos",
-        "--domain",
-        "disk",
-        "--boundary",
-        &boundary,
-        "--size",
-        "24x24",
-        "--walks",
-        "16",
-        "-o",
-        &wos,
-    ]));
+    let w = run("poisson wos --domain disk --size 24x24 --walks 16 --boundary", &[&boundary, "-o", &wos]);
     assert!(w["seconds"].as_f64().unwrap() > 0.0);
     let inv = path(&d, "inv.json");
-    let i = json(&gilo(&[
-        "poisson", "inverse", "--kernel", &kernel, "--target", &wos, "--lobes", "6", "--iters", "30", "-o", &inv,
-    ]));
+    let i = run("poisson inverse --lobes 6 --iters 30 --kernel", &[&kernel, "--target", &wos, "-o", &inv]);
     assert!(i["loss_last"].as_f64().unwrap() <= i["loss_first"].as_f64().unwrap());
     assert!(Path::new(&inv).exists());
 }
@@ -154,26 +109,17 @@ fn bad_poisson_input_names_the_file_and_exits_2() {
     assert!(!Path::new(&out).exists());
 }
 
-fn lobes(spec: &[(f64, f64, f64)]) -> Mixture {
-    let mut g = Mixture::new(1, 1).unwrap();
-    for &(w, m, s) in spec {
-        g.push(&[w], &[m], &[s * s]).unwrap();
-    }
-    g
-}
-
 /// The shipped demo kernel against the closed form, on boundary values it was not fitted to.
 #[test]
 fn shipped_disk_kernel_meets_the_two_percent_target() {
     let file = Path::new(env!("CARGO_MANIFEST_DIR")).join("data/poisson_disk_kernel.safetensors");
     let kernel = gilo_core::io::read_mixture(&file).unwrap();
     let domain = Domain::builtin("disk").unwrap();
-    let cases = [
-        ("wide lobe", lobes(&[(1.0, 0.3, 0.1)])),
-        ("narrow spike", lobes(&[(0.2, 0.7, 0.02)])),
-        ("sum of several", lobes(&[(0.5, 0.1, 0.05), (-0.3, 0.45, 0.08), (0.8, 0.8, 0.04), (0.2, 0.98, 0.03)])),
-        ("wrap-around spike", lobes(&[(0.3, 0.995, 0.025)])),
-    ];
+    let mut cases = held_out_cases().unwrap();
+    // Spikes along the axes, where pixel centres come closest to the boundary, and across the wrap.
+    for (name, z) in [("spike at 0.25", 0.25), ("spike at 0.5", 0.5), ("wrap-around spike", 0.995)] {
+        cases.push((name, lobes_1d(&[(0.3, z, 0.025)]).unwrap()));
+    }
     for size in [64u32, 128] {
         for (name, g) in &cases {
             let f = |z: f64| eval_periodic(g, z).unwrap();

@@ -110,3 +110,22 @@ pub fn eval_periodic(g: &Mixture, z: f64) -> Result<f64> {
     }
     Ok(total)
 }
+
+/// A 1-channel 1D mixture from `(weight, mean, standard deviation)` triples.
+pub fn lobes_1d(spec: &[(f64, f64, f64)]) -> Result<Mixture> {
+    let mut g = Mixture::new(1, 1)?;
+    for &(w, m, s) in spec {
+        g.push(&[w], &[m], &[s * s])?;
+    }
+    Ok(g)
+}
+
+/// The held-out boundary values for accuracy figures (never used in fitting): a wide
+/// lobe, a narrow spike, and a sum of several of both signs, one across the wrap at z = 0.
+pub fn held_out_cases() -> Result<Vec<(&'static str, Mixture)>> {
+    Ok(vec![
+        ("wide lobe", lobes_1d(&[(1.0, 0.3, 0.1)])?),
+        ("narrow spike", lobes_1d(&[(0.2, 0.7, 0.02)])?),
+        ("sum of several", lobes_1d(&[(0.5, 0.1, 0.05), (-0.3, 0.45, 0.08), (0.8, 0.8, 0.04), (0.2, 0.98, 0.03)])?),
+    ])
+}

@@ -33,11 +33,7 @@ fn ring_kernel() -> Mixture {
 }
 
 fn boundary(spec: &[(f64, f64, f64)]) -> Mixture {
-    let mut g = Mixture::new(1, 1).unwrap();
-    for &(w, m, s) in spec {
-        g.push(&[w], &[m], &[s * s]).unwrap();
-    }
-    g
+    gilo_poisson::boundary::lobes_1d(spec).unwrap()
 }
 
 #[test]

@@ -4,7 +4,7 @@
 
 use gilo_core::{CullPolicy, Mixture};
 use gilo_fit::fit::Budget;
-use gilo_poisson::boundary::eval_periodic;
+use gilo_poisson::boundary::{eval_periodic, held_out_cases, lobes_1d};
 use gilo_poisson::kernel::{fit_config, fit_kernel, kernel_domain};
 use gilo_poisson::solve::solve;
 use gilo_poisson::{Domain, disk, wos};
@@ -13,14 +13,6 @@ use gilo_raster::render::Backend;
 use std::sync::atomic::AtomicBool;
 
 const N: u32 = 64;
-
-fn lobes(spec: &[(f64, f64, f64)]) -> Mixture {
-    let mut g = Mixture::new(1, 1).unwrap();
-    for &(w, m, s) in spec {
-        g.push(&[w], &[m], &[s * s]).unwrap();
-    }
-    g
-}
 
 /// Relative L2 of `u` against the closed form over pixels with r ≤ 0.95.
 fn disk_error(u: &Image, g: &Mixture) -> f64 {
@@ -38,11 +30,7 @@ fn disk_pipeline_against_the_closed_form() {
         fit_kernel(&domain, &reference, config, Backend::Cpu, &AtomicBool::new(false), &mut |_| {}).unwrap();
     assert_eq!((kernel.dim(), kernel.out_dim(), kernel.len()), (3, Some(2), 300));
     assert_eq!(kernel_domain(&kernel).unwrap().bbox(), domain.bbox());
-    let cases = [
-        ("wide lobe", lobes(&[(1.0, 0.3, 0.1)])),
-        ("narrow spike", lobes(&[(0.2, 0.7, 0.02)])),
-        ("sum of several", lobes(&[(0.5, 0.1, 0.05), (-0.3, 0.45, 0.08), (0.8, 0.8, 0.04), (0.2, 0.98, 0.03)])),
-    ];
+    let cases = held_out_cases().unwrap();
     let none = CullPolicy::NONE;
     for (name, g) in &cases {
         let s = solve(&kernel, g, &domain, (N, N), &none, Backend::Cpu).unwrap();
@@ -69,7 +57,7 @@ fn disk_pipeline_against_the_closed_form() {
 
 #[test]
 fn periodic_wrap_makes_a_lobe_at_z_0_act_near_z_1() {
-    let g = lobes(&[(1.0, 0.01, 0.03)]);
+    let g = lobes_1d(&[(1.0, 0.01, 0.03)]).unwrap();
     let wrapped = gilo_poisson::boundary::wrap_periodic(&g).unwrap();
     assert_eq!(wrapped.len(), 2);
     assert!((wrapped.lobe(1).mean[0] - 1.01).abs() < 1e-12);
