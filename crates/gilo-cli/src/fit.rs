@@ -194,15 +194,19 @@ fn slice_paths(args: &[PathBuf]) -> Result<Vec<PathBuf>, GiloError> {
     Ok(args.to_vec())
 }
 
-fn fit(slicer: &dyn Slicer, o: &FitOptions, hdr: bool, source: &str) -> Result<(), GiloError> {
-    gilo_core::io::Format::from_path(&o.output)?;
-    let (cfg, backend) = config(o, hdr)?;
-    let ckpt = checkpoint_path(&o.output);
-    let mut fitter = if o.resume {
-        Fitter::resume(slicer, &cfg, &ckpt, backend)?
-    } else {
-        Fitter::new(slicer, cfg.clone(), backend)?
-    };
+/// Runs a fit with checkpoints beside `output` (every `cfg.checkpoint_every` iterations, and on
+/// Ctrl-C, which exits 130), resuming from that checkpoint when `resume` is set, with a progress
+/// bar. Returns the finished fitter and the seconds this run took.
+pub fn run_with_checkpoints<'a>(
+    slicer: &'a dyn Slicer,
+    cfg: &FitConfig,
+    backend: Backend,
+    output: &Path,
+    resume: bool,
+) -> Result<(Fitter<'a>, f64), GiloError> {
+    let ckpt = checkpoint_path(output);
+    let mut fitter =
+        if resume { Fitter::resume(slicer, cfg, &ckpt, backend)? } else { Fitter::new(slicer, cfg.clone(), backend)? };
     let stop = Arc::new(AtomicBool::new(false));
     let flag = stop.clone();
     if let Err(e) = ctrlc::set_handler(move || flag.store(true, Ordering::SeqCst)) {
@@ -230,7 +234,13 @@ fn fit(slicer: &dyn Slicer, o: &FitOptions, hdr: bool, source: &str) -> Result<(
         eprintln!("gilo: interrupted; checkpoint written to {} (continue with --resume)", ckpt.display());
         std::process::exit(130);
     }
-    let seconds = start.elapsed().as_secs_f64();
+    Ok((fitter, start.elapsed().as_secs_f64()))
+}
+
+fn fit(slicer: &dyn Slicer, o: &FitOptions, hdr: bool, source: &str) -> Result<(), GiloError> {
+    gilo_core::io::Format::from_path(&o.output)?;
+    let (cfg, backend) = config(o, hdr)?;
+    let (fitter, seconds) = run_with_checkpoints(slicer, &cfg, backend, &o.output, o.resume)?;
     let mut m: Mixture = fitter.mixture()?;
     let eval = fitter.evaluate()?;
     let state = fitter.state();
@@ -246,7 +256,7 @@ fn fit(slicer: &dyn Slicer, o: &FitOptions, hdr: bool, source: &str) -> Result<(
         fitter.render_slice(0)?.write(p)?;
     }
     write_report(&fitter, o, &eval, seconds)?;
-    let _ = std::fs::remove_file(&ckpt);
+    let _ = std::fs::remove_file(checkpoint_path(&o.output));
     println!(
         "{}",
         json!({"lobes": m.len(), "psnr_db": eval.psnr_db, "rel_l2": eval.rel_l2, "iterations": state.iteration,

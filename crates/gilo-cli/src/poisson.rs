@@ -4,15 +4,13 @@ use crate::args::{parse_size, write_json};
 use clap::{Args, Subcommand};
 use gilo_core::io::{read_mixture, write_mixture};
 use gilo_core::{CullPolicy, GiloError};
+use gilo_fit::fit::{FitConfig, checkpoint_path};
 use gilo_poisson::boundary::{eval_periodic, read_boundary};
-use gilo_poisson::kernel::{fit_config, fit_kernel, kernel_domain};
+use gilo_poisson::kernel::{finish_kernel, fit_config, kernel_domain, kernel_slicer};
 use gilo_poisson::solve::solve;
 use gilo_poisson::{Domain, ReferenceVolume, wos};
-use gilo_raster::render::Backend;
-use indicatif::ProgressBar;
 use serde_json::json;
 use std::path::{Path, PathBuf};
-use std::sync::atomic::AtomicBool;
 
 /// The `gilo poisson` subcommands.
 #[derive(Subcommand)]
@@ -102,9 +100,15 @@ pub struct FitArgs {
     /// auto | gpu | cpu.
     #[arg(long, default_value = "cpu")]
     backend: String,
-    /// Output kernel (.json or .safetensors).
+    /// Output kernel (.json or .safetensors); the checkpoint sits beside it.
     #[arg(short, long)]
     output: PathBuf,
+    /// Resume from the checkpoint beside the output (after Ctrl-C, which leaves one).
+    #[arg(long)]
+    resume: bool,
+    /// Checkpoint every this many iterations.
+    #[arg(long, default_value_t = 200)]
+    checkpoint_every: usize,
 }
 
 /// `gilo poisson solve`.
@@ -190,30 +194,17 @@ pub fn run(cmd: PoissonCommand) -> Result<(), GiloError> {
                     "the target is below the reference's Monte Carlo noise"
                 );
             }
-            let config = fit_config(budget, a.iters, a.seed);
-            let bar = ProgressBar::new(a.iters as u64);
-            let (kernel, eval) = fit_kernel(
-                &domain,
-                &reference,
-                config,
-                a.backend.parse::<Backend>()?,
-                &AtomicBool::new(false),
-                &mut |p| {
-                    bar.set_position(p.iteration as u64);
-                    bar.set_message(format!(
-                        "PSNR {}  relL2 {}  lobes {}",
-                        p.psnr.map_or("-".into(), |v| format!("{v:.2} dB")),
-                        p.rel_l2.map_or("-".into(), |v| format!("{v:.4}")),
-                        p.lobes
-                    ));
-                },
-            )?;
-            bar.finish_and_clear();
+            let config = FitConfig { checkpoint_every: a.checkpoint_every, ..fit_config(budget, a.iters, a.seed) };
+            let slicer = kernel_slicer(&reference)?;
+            let (fitter, seconds) =
+                crate::fit::run_with_checkpoints(&slicer, &config, a.backend.parse()?, &a.output, a.resume)?;
+            let (kernel, eval) = finish_kernel(&fitter, &domain, &reference)?;
             write_mixture(&a.output, &kernel)?;
+            let _ = std::fs::remove_file(checkpoint_path(&a.output));
             println!(
                 "{}",
                 json!({"lobes": kernel.len(), "psnr_db": eval.psnr_db, "rel_l2": eval.rel_l2,
-                                  "reference_noise_rel_l2": noise})
+                       "reference_noise_rel_l2": noise, "seconds": seconds})
             );
         }
         PoissonCommand::Solve(a) => {

@@ -176,3 +176,33 @@ fn demo_writes_a_complete_report() {
     let html = std::fs::read_to_string(out.join("report.html")).unwrap();
     assert!(html.contains("<svg") && html.contains("disk/case1_ours.png") && !html.contains("NaN"));
 }
+
+/// `gilo poisson fit` shares the checkpointed loop of `gilo fit`: a finished fit removes its
+/// checkpoint, and `--resume` without one is an error naming the checkpoint file.
+#[test]
+fn poisson_fit_checkpoints_beside_the_output() {
+    let d = dir("poisson-ckpt");
+    let (reference, kernel) = (path(&d, "ref.safetensors"), path(&d, "k.json"));
+    run("poisson reference --domain square --res 12 --z-bins 8 --walks 50 -o", &[&reference]);
+    run(
+        "poisson fit --domain square --gaussians 8 --iters 30 --checkpoint-every 10 --reference",
+        &[&reference, "-o", &kernel],
+    );
+    assert!(Path::new(&kernel).exists() && !d.join("k.json.checkpoint.json").exists());
+    let o = gilo(&[
+        "poisson",
+        "fit",
+        "--domain",
+        "square",
+        "--gaussians",
+        "8",
+        "--resume",
+        "--reference",
+        &reference,
+        "-o",
+        &kernel,
+    ]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("k.json.checkpoint.json"), "{err}");
+}

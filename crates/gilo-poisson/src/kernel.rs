@@ -78,14 +78,26 @@ pub fn fit_kernel(
     progress: &mut dyn FnMut(&gilo_fit::fit::Progress),
 ) -> Result<(Mixture, Evaluation)> {
     let slicer = kernel_slicer(reference)?;
-    let mut fitter = Fitter::new(&slicer, config.clone(), backend)?;
+    let mut fitter = Fitter::new(&slicer, config, backend)?;
     fitter.run(None, stop, progress)?;
+    finish_kernel(&fitter, domain, reference)
+}
+
+/// The kernel of a finished (or interrupted and resumed) fit over [`kernel_slicer`]: out_dim 2,
+/// the fit's provenance, the domain and periodicity in its metadata, and its errors against the
+/// reference slices.
+pub fn finish_kernel(
+    fitter: &Fitter,
+    domain: &crate::domain::Domain,
+    reference: &ReferenceVolume,
+) -> Result<(Mixture, Evaluation)> {
     let eval = fitter.evaluate()?;
     let mut kernel = fitter.mixture()?;
     kernel.set_out_dim(Some(2))?;
+    let state = fitter.state();
     kernel.meta.insert(
         "provenance".into(),
-        json!({"operation": "poisson kernel fit", "seed": config.seed, "iterations": fitter.state().iteration,
+        json!({"operation": "poisson kernel fit", "seed": state.config.seed, "iterations": state.iteration,
                "psnr_db": eval.psnr_db, "rel_l2": eval.rel_l2, "reference": {"width": reference.width, "height": reference.height,
                "z_bins": reference.z_bins, "walks": reference.walks, "seed": reference.seed}}),
     );
