@@ -70,7 +70,7 @@ pub struct FitOptions {
     /// Cholesky learning rate (log-diagonal, normalised off-diagonal).
     #[arg(long, default_value_t = FitConfig::default().lr_cholesky)]
     lr_cholesky: f64,
-    /// Weight learning rate, relative to the median initial |weight|.
+    /// Weight learning rate, in θ of w = a·sinh θ (relative for |w| ≫ a, the median initial |w|).
     #[arg(long, default_value_t = FitConfig::default().lr_weight)]
     lr_weight: f64,
     /// Folder for report.json, report.html and images (default: OUTPUT's folder).

@@ -19,7 +19,7 @@ use gilo_poisson::baselines::VertexBaseline;
 use gilo_poisson::baselines::gauss1d::Gaussians1d;
 use gilo_poisson::baselines::haar::HaarTopK;
 use gilo_poisson::boundary::{eval_periodic, held_out_cases};
-use gilo_poisson::kernel::{demo_recipe, kernel_domain, make_kernel};
+use gilo_poisson::kernel::{DEMO_RECIPE, kernel_domain, make_kernel};
 use gilo_poisson::solve::{Solution, solve};
 use gilo_poisson::{Domain, disk, wos};
 use gilo_raster::image::Image;
@@ -418,7 +418,7 @@ pub fn run(a: PoissonDemoArgs) -> Result<(), GiloError> {
         let domain = Domain::builtin(name)?;
         let kernel = if a.refit {
             bar.set_message(format!("{name}: reference and fit"));
-            let (kernel, _) = make_kernel(&domain, &demo_recipe(name), &mut |_| {})?;
+            let (kernel, _) = make_kernel(&domain, &DEMO_RECIPE, &mut |_| {})?;
             gilo_core::io::write_mixture(&a.out.join(format!("{name}_kernel.safetensors")), &kernel)?;
             kernel
         } else {

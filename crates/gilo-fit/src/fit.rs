@@ -192,7 +192,7 @@ pub struct FitState {
     pub done: bool,
 }
 
-const FORMAT: &str = "gilo-fit-checkpoint-1";
+const FORMAT: &str = "gilo-fit-checkpoint-2";
 
 /// Why [`Fitter::run`] returned.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -45,14 +45,12 @@ pub struct KernelRecipe {
     pub seed: u64,
 }
 
-/// The recipe of the demo kernels shipped with `gilo poisson demo`: 1200 lobes from 128 z bins
-/// of 16000 walks per pixel, on a 64² grid for the disk and 128² for the star's thin arms.
-/// Reference resolution mattered most in the measurements: at 48² the disk missed 2% along the
-/// axes, where pixel centres sit closest to the boundary.
-pub fn demo_recipe(domain_name: &str) -> KernelRecipe {
-    let res = if domain_name == "star" { 128 } else { 64 };
-    KernelRecipe { res, z_bins: 128, walks: 16000, lobes: 1200, iterations: 4000, seed: 1 }
-}
+/// The recipe of both demo kernels shipped with `gilo poisson demo`: 1200 lobes from a 64² grid
+/// of 128 z bins × 16000 walks per pixel. Reference resolution mattered most on the disk (at 48²
+/// it missed 2% along the axes, where pixel centres sit closest to the boundary); on the star a
+/// 128² reference or 2400 lobes did not help in the measurements.
+pub const DEMO_RECIPE: KernelRecipe =
+    KernelRecipe { res: 64, z_bins: 128, walks: 16000, lobes: 1200, iterations: 4000, seed: 1 };
 
 /// Makes a kernel by `recipe`: the WoS reference, then [`fit_kernel`] with [`fit_config`].
 pub fn make_kernel(
