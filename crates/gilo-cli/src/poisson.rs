@@ -8,7 +8,9 @@ use gilo_fit::fit::{FitConfig, checkpoint_path};
 use gilo_poisson::boundary::{eval_periodic, read_boundary};
 use gilo_poisson::kernel::{finish_kernel, fit_config, kernel_domain, kernel_slicer};
 use gilo_poisson::solve::solve;
+use gilo_poisson::wos::WosOptions;
 use gilo_poisson::{Domain, ReferenceVolume, wos};
+use gilo_raster::frame::Filter;
 use serde_json::json;
 use std::path::{Path, PathBuf};
 
@@ -64,6 +66,10 @@ pub struct ReferenceArgs {
     /// Walks per pixel.
     #[arg(long, default_value_t = 2000)]
     walks: u32,
+    /// What a pixel holds: `pixel`, its average (walks start uniformly over the pixel box, and
+    /// the fit uses the pixel filter), or `point`, the value at its centre.
+    #[arg(long, default_value = "pixel")]
+    footprint: Filter,
     /// Seed.
     #[arg(long, default_value_t = 1)]
     seed: u64,
@@ -173,7 +179,8 @@ pub fn run(cmd: PoissonCommand) -> Result<(), GiloError> {
     match cmd {
         PoissonCommand::Reference(a) => {
             let domain = Domain::load(&a.domain)?;
-            let r = wos::harmonic_measure(&domain, a.res, a.res, a.z_bins, a.walks, a.seed)?;
+            let opts = WosOptions::for_domain(&domain).with_footprint(a.footprint);
+            let r = wos::harmonic_measure_with(&domain, a.res, a.res, a.z_bins, a.walks, a.seed, &opts)?;
             r.save(&a.output)?;
             println!(
                 "{}",

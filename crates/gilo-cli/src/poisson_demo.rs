@@ -3,7 +3,8 @@
 //!
 //! Per domain:
 //! * accuracy on boundary conditions that the fit never saw: the closed form on the disk, a
-//!   high-walk-count WoS solve on the star (whose own noise is reported beside the error);
+//!   high-walk-count WoS solve on the star (whose own noise is reported beside the error), and
+//!   on the disk narrow spikes at the axes and across the wrap at the demo size and twice it;
 //! * WoS at 1…256 walks per pixel for speed against error, WoS at the nearest equal time, and
 //!   the WoS time to reach our error (extrapolated as `err ∝ walks^-½` from the largest run);
 //! * the culling ablation for 500 input lobes; solve times for 1/10/100/500 input lobes at 256²
@@ -18,8 +19,8 @@ use gilo_fit::report::{HtmlPage, svg_plot};
 use gilo_poisson::baselines::VertexBaseline;
 use gilo_poisson::baselines::gauss1d::Gaussians1d;
 use gilo_poisson::baselines::haar::HaarTopK;
-use gilo_poisson::boundary::{eval_periodic, held_out_cases};
-use gilo_poisson::kernel::{DEMO_RECIPE, kernel_domain, make_kernel};
+use gilo_poisson::boundary::{eval_periodic, held_out_cases, spike_cases};
+use gilo_poisson::kernel::{DISK_RECIPE, STAR_RECIPE, kernel_domain, make_kernel};
 use gilo_poisson::solve::{Solution, solve};
 use gilo_poisson::{Domain, disk, wos};
 use gilo_raster::image::Image;
@@ -39,7 +40,7 @@ pub struct PoissonDemoArgs {
     #[arg(long, default_value = "gilo-poisson-demo")]
     out: PathBuf,
     /// Recompute the WoS references and refit both kernels instead of using the shipped ones
-    /// (the shipped ones were made this way; it takes several minutes per domain).
+    /// (the shipped ones were made this way: about 20 minutes for the disk and 3 for the star here).
     #[arg(long)]
     refit: bool,
     /// Resolution of the accuracy images.
@@ -261,6 +262,29 @@ impl DomainRun<'_> {
         Ok(json!(out))
     }
 
+    /// The disk's narrow spikes at the axes and across the wrap (closed form), at the demo size
+    /// and at twice it, which samples between the reference's pixels.
+    fn spikes(&mut self) -> Result<Value, GiloError> {
+        let sizes = [self.args.size, 2 * self.args.size];
+        let mut rows = Vec::new();
+        let mut out = Vec::new();
+        for (case, g) in spike_cases()? {
+            let mut row = vec![case.to_string()];
+            for size in sizes {
+                let f = |z: f64| eval_periodic(&g, z).unwrap_or(0.0);
+                let exact = disk::closed_form_image(&f, size, size)?;
+                let ours = self.solve(&g, size, &CullPolicy::NONE, Backend::Cpu)?;
+                let err = disk::rel_l2_within(&ours.image, &exact, 0.95)?;
+                row.push(fmt_pct(err));
+                out.push(json!({"case": case, "size": size, "rel_l2": err}));
+            }
+            rows.push(row);
+        }
+        self.page.heading(&format!("{}: narrow spikes (σ = 0.025) against the closed form, r ≤ 0.95", self.name));
+        self.page.table(&["case", &format!("{}²", sizes[0]), &format!("{}²", sizes[1])], &rows);
+        Ok(json!(out))
+    }
+
     /// The culling ablation for 500 input lobes.
     fn culling(&mut self) -> Result<Value, GiloError> {
         let size = self.args.size;
@@ -413,12 +437,12 @@ pub fn run(a: PoissonDemoArgs) -> Result<(), GiloError> {
         }
     ));
     let mut report = serde_json::Map::new();
-    let bar = ProgressBar::new(8);
-    for (name, bytes) in [("disk", DISK_KERNEL), ("star", STAR_KERNEL)] {
+    let bar = ProgressBar::new(9);
+    for (name, bytes, recipe) in [("disk", DISK_KERNEL, DISK_RECIPE), ("star", STAR_KERNEL, STAR_RECIPE)] {
         let domain = Domain::builtin(name)?;
         let kernel = if a.refit {
             bar.set_message(format!("{name}: reference and fit"));
-            let (kernel, _) = make_kernel(&domain, &DEMO_RECIPE, &mut |_| {})?;
+            let (kernel, _) = make_kernel(&domain, &recipe, &mut |_| {})?;
             gilo_core::io::write_mixture(&a.out.join(format!("{name}_kernel.safetensors")), &kernel)?;
             kernel
         } else {
@@ -432,10 +456,16 @@ pub fn run(a: PoissonDemoArgs) -> Result<(), GiloError> {
         let mut run = DomainRun { name, domain, kernel, args: &a, dir, page: &mut page };
         let mut section = serde_json::Map::new();
         section.insert("kernel_lobes".into(), json!(run.kernel.len()));
-        for step in ["accuracy", "culling", "timings", "baselines"] {
+        let steps: &[&str] = if name == "disk" {
+            &["accuracy", "spikes", "culling", "timings", "baselines"]
+        } else {
+            &["accuracy", "culling", "timings", "baselines"]
+        };
+        for &step in steps {
             bar.set_message(format!("{name}: {step}"));
             let value = match step {
                 "accuracy" => run.accuracy()?,
+                "spikes" => run.spikes()?,
                 "culling" => run.culling()?,
                 "timings" => run.timings()?,
                 _ => run.baselines()?,

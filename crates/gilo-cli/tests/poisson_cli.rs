@@ -3,7 +3,7 @@
 //! the ≤ 2% target on unseen boundary values; and `gilo poisson demo` writing its report.
 
 use gilo_core::CullPolicy;
-use gilo_poisson::boundary::{eval_periodic, held_out_cases, lobes_1d};
+use gilo_poisson::boundary::{eval_periodic, held_out_cases, spike_cases};
 use gilo_poisson::solve::solve;
 use gilo_poisson::{Domain, disk};
 use gilo_raster::render::Backend;
@@ -109,24 +109,18 @@ fn bad_poisson_input_names_the_file_and_exits_2() {
     assert!(!Path::new(&out).exists());
 }
 
-/// The shipped demo kernel against the closed form, on boundary values it was not fitted to.
+/// The shipped demo kernel against the closed form, on boundary values it was not fitted to: the
+/// held-out cases, and narrow spikes at the four axes (where pixel centres come closest to the
+/// boundary) and across the wrap, at the demo's 128² and at 256² (sampling between the
+/// reference's pixels, where an unconstrained sub-pixel lobe would show).
 #[test]
 fn shipped_disk_kernel_meets_the_two_percent_target() {
     let file = Path::new(env!("CARGO_MANIFEST_DIR")).join("data/poisson_disk_kernel.safetensors");
     let kernel = gilo_core::io::read_mixture(&file).unwrap();
     let domain = Domain::builtin("disk").unwrap();
-    let held_out = held_out_cases().unwrap();
-    // Spikes along the axes, where pixel centres come closest to the boundary, and across the wrap.
-    // These hold at the reference's 64² grid only: finer grids sample between the reference's
-    // point samples, where a sub-pixel lobe near r = 0.97 overshoots (a spike at z = 0.5 reads
-    // 6.1% at 128²; see the issue 5 note).
-    let spikes: Vec<_> = [("spike at 0.25", 0.25), ("spike at 0.5", 0.5), ("wrap-around spike", 0.995)]
-        .into_iter()
-        .map(|(name, z)| (name, lobes_1d(&[(0.3, z, 0.025)]).unwrap()))
-        .collect();
-    let checks = [(64u32, held_out.iter().chain(&spikes).collect::<Vec<_>>()), (128, held_out.iter().collect())];
-    for (size, cases) in checks {
-        for (name, g) in cases {
+    let cases = [held_out_cases().unwrap(), spike_cases().unwrap()].concat();
+    for size in [128u32, 256] {
+        for (name, g) in &cases {
             let f = |z: f64| eval_periodic(g, z).unwrap();
             let exact = disk::closed_form_image(&f, size, size).unwrap();
             let s = solve(&kernel, g, &domain, (size, size), &CullPolicy::NONE, Backend::Cpu).unwrap();
@@ -167,6 +161,9 @@ fn demo_writes_a_complete_report() {
             // On the disk the reference is exact, so WoS needs more than our time to match us.
             assert!(ratio.is_finite() && (domain == "star" || ratio > 1.0), "{domain}: {case}");
         }
+        // Five spikes at the demo size and twice it, on the disk only.
+        let spikes = r["spikes"].as_array().map_or(0, Vec::len);
+        assert_eq!(spikes, if domain == "disk" { 10 } else { 0 });
         let culling = r["culling"].as_array().unwrap();
         assert_eq!(culling.len(), 4);
         assert!(culling[1]["kept_fraction"].as_f64().unwrap() < 1.0);

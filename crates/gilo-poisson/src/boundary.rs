@@ -129,3 +129,19 @@ pub fn held_out_cases() -> Result<Vec<(&'static str, Mixture)>> {
         ("sum of several", lobes_1d(&[(0.5, 0.1, 0.05), (-0.3, 0.45, 0.08), (0.8, 0.8, 0.04), (0.2, 0.98, 0.03)])?),
     ])
 }
+
+/// Narrow spikes (weight 0.3, σ = 0.025) at the four axes and across the wrap, also never used in
+/// fitting: on the disk the axes are where a grid's pixel centres come closest to the boundary,
+/// and so where a kernel fitted on that grid errs most.
+pub fn spike_cases() -> Result<Vec<(&'static str, Mixture)>> {
+    [
+        ("spike at 0", 0.0),
+        ("spike at 0.25", 0.25),
+        ("spike at 0.5", 0.5),
+        ("spike at 0.75", 0.75),
+        ("wrap-around spike", 0.995),
+    ]
+    .into_iter()
+    .map(|(name, z)| Ok((name, lobes_1d(&[(0.3, z, 0.025)])?)))
+    .collect()
+}

@@ -2,24 +2,26 @@
 //! §5.1, Fig. 7): condition at each reference bin's z, splat with the interior mask, compare.
 
 use crate::reference::ReferenceVolume;
+use crate::wos::WosOptions;
 use gilo_core::{Mixture, Result};
 use gilo_fit::fit::{Budget, Evaluation, FitConfig, Fitter};
 use gilo_fit::slicer::VolumeSlicer;
 use gilo_fit::tone::Tone;
+use gilo_raster::frame::Filter;
 use gilo_raster::render::Backend;
 use serde_json::json;
 use std::sync::atomic::AtomicBool;
 
 /// The reference volume as a slicer: slice b at `z = (b + ½)/B`, masked to the interior, over
-/// the domain's bounding box, with the point filter (WoS estimates P at pixel centres), and
-/// periodic in z on closed boundaries (so that the solve's periodic wrap of `g` meets a kernel
-/// fitted to the same extension).
+/// the domain's bounding box, with the filter of the reference's footprint (point values at
+/// pixel centres, or pixel averages), and periodic in z on closed boundaries (so that the
+/// solve's periodic wrap of `g` meets a kernel fitted to the same extension).
 pub fn kernel_slicer(reference: &ReferenceVolume) -> Result<VolumeSlicer> {
     let masks = vec![reference.mask.clone(); reference.slices.len()];
     Ok(VolumeSlicer::new(reference.slices.clone(), Some(masks))?
         .with_domain(reference.bbox)?
         .with_periodic_z(reference.periodic)
-        .with_filter(gilo_raster::frame::Filter::Point))
+        .with_filter(reference.options.footprint))
 }
 
 /// The fit settings that suit a Poisson kernel: linear values (the solve is linear in P), and
@@ -37,6 +39,8 @@ pub struct KernelRecipe {
     pub z_bins: usize,
     /// Walks per pixel.
     pub walks: u32,
+    /// What a reference pixel holds (its centre value or its average); the fit's filter follows.
+    pub footprint: Filter,
     /// Lobes.
     pub lobes: usize,
     /// Fit iterations (each a batch of slices).
@@ -45,12 +49,26 @@ pub struct KernelRecipe {
     pub seed: u64,
 }
 
-/// The recipe of both demo kernels shipped with `gilo poisson demo`: 1200 lobes from a 64² grid
-/// of 128 z bins × 16000 walks per pixel. Reference resolution mattered most on the disk (at 48²
-/// it missed 2% along the axes, where pixel centres sit closest to the boundary); on the star a
-/// 128² reference or 2400 lobes did not help in the measurements.
-pub const DEMO_RECIPE: KernelRecipe =
-    KernelRecipe { res: 64, z_bins: 128, walks: 16000, lobes: 1200, iterations: 4000, seed: 1 };
+/// The recipe of the disk kernel shipped with `gilo poisson demo`: 1200 lobes fitted to the pixel
+/// averages on a 96² grid of 128 z bins × 12000 walks per pixel. Measured against the closed form
+/// on held-out spikes at 128² and 256² (r ≤ 0.95): point values at 64² left a sub-pixel lobe
+/// unconstrained between samples (6.1%); pixel averages at 64² gave 2.0–2.2% along the axes, where
+/// the rim pixels' averages vary most within a pixel; at 96² every case is within 1.75%; at 128²
+/// the same 1200 lobes underfit the interior (2.9%).
+pub const DISK_RECIPE: KernelRecipe = KernelRecipe {
+    res: 96,
+    z_bins: 128,
+    walks: 12000,
+    footprint: Filter::Pixel,
+    lobes: 1200,
+    iterations: 4000,
+    seed: 1,
+};
+
+/// The recipe of the star kernel shipped with `gilo poisson demo`: 1200 lobes fitted to the pixel
+/// averages on a 64² grid of 128 z bins × 16000 walks per pixel (against the slices, relative L2
+/// 0.067 with pixel averages and 0.12 with point values; a 128² grid or 2400 lobes did not help).
+pub const STAR_RECIPE: KernelRecipe = KernelRecipe { res: 64, walks: 16000, ..DISK_RECIPE };
 
 /// Makes a kernel by `recipe`: the WoS reference, then [`fit_kernel`] with [`fit_config`].
 pub fn make_kernel(
@@ -58,8 +76,16 @@ pub fn make_kernel(
     recipe: &KernelRecipe,
     progress: &mut dyn FnMut(&gilo_fit::fit::Progress),
 ) -> Result<(Mixture, Evaluation)> {
-    let reference =
-        crate::wos::harmonic_measure(domain, recipe.res, recipe.res, recipe.z_bins, recipe.walks, recipe.seed)?;
+    let opts = WosOptions::for_domain(domain).with_footprint(recipe.footprint);
+    let reference = crate::wos::harmonic_measure_with(
+        domain,
+        recipe.res,
+        recipe.res,
+        recipe.z_bins,
+        recipe.walks,
+        recipe.seed,
+        &opts,
+    )?;
     let config = fit_config(Budget::Lobes(recipe.lobes), recipe.iterations, recipe.seed);
     fit_kernel(domain, &reference, config, Backend::Cpu, &AtomicBool::new(false), progress)
 }
@@ -97,7 +123,8 @@ pub fn finish_kernel(
         "provenance".into(),
         json!({"operation": "poisson kernel fit", "seed": state.config.seed, "iterations": state.iteration,
                "psnr_db": eval.psnr_db, "rel_l2": eval.rel_l2, "reference": {"width": reference.width, "height": reference.height,
-               "z_bins": reference.z_bins, "walks": reference.walks, "seed": reference.seed}}),
+               "z_bins": reference.z_bins, "walks": reference.walks, "seed": reference.seed,
+               "footprint": reference.options.footprint}}),
     );
     kernel.meta.insert("domain".into(), json!(domain.to_json()));
     kernel.meta.insert("periodic".into(), json!(reference.periodic));

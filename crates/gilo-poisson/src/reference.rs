@@ -28,7 +28,8 @@ pub struct ReferenceVolume {
     pub z_bins: usize,
     /// `(x0, y0, x1, y1)` of the pixel grid ([`PixelGrid`] convention).
     pub bbox: [f64; 4],
-    /// B images W×H×1: slice `b` is the density `P_b(x) = n_b(x)/(N·Δz)`, 0 outside.
+    /// B images W×H×1: slice `b` is the density `P_b(x) = n_b(x)/(N·Δz)` at the pixel centre
+    /// or averaged over the pixel (by `options.footprint`), 0 outside.
     pub slices: Vec<Image>,
     /// `W·H` interior flags, 1 inside and 0 outside (flat index `j·W + i`).
     pub mask: Vec<f32>,

@@ -16,6 +16,7 @@ use crate::grid::PixelGrid;
 use crate::reference::ReferenceVolume;
 use gilo_core::synthetic::Rng;
 use gilo_core::{GiloError, Result};
+use gilo_raster::frame::Filter;
 use gilo_raster::image::Image;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -29,12 +30,24 @@ pub struct WosOptions {
     pub epsilon: f64,
     /// Step cap per walk.
     pub max_steps: u32,
+    /// Where a pixel's walks start: `Point` at its centre (the value there), `Pixel` at a
+    /// uniform point of the pixel box ∩ Ω, a fresh one per walk (the pixel average, which a fit
+    /// with the pixel filter matches without aliasing between centres). Files without it are
+    /// `Point`.
+    #[serde(default)]
+    pub footprint: Filter,
 }
 
 impl WosOptions {
-    /// The defaults for a domain: `ε = 10⁻³ × bbox diagonal`, at most 10 000 steps.
+    /// The defaults for a domain: `ε = 10⁻³ × bbox diagonal`, at most 10 000 steps, walks from
+    /// the pixel centres.
     pub fn for_domain(domain: &Domain) -> Self {
-        Self { epsilon: 1e-3 * domain.diagonal(), max_steps: 10_000 }
+        Self { epsilon: 1e-3 * domain.diagonal(), max_steps: 10_000, footprint: Filter::Point }
+    }
+
+    /// The same options with walks starting by `footprint`.
+    pub fn with_footprint(self, footprint: Filter) -> Self {
+        Self { footprint, ..self }
     }
 
     fn check(&self) -> Result<()> {
@@ -121,6 +134,45 @@ fn walk(domain: &Domain, start: [f64; 2], opts: &WosOptions, rng: &mut Rng) -> E
     }
 }
 
+/// Tries at a uniform point of a pixel box before a walk falls back to the pixel centre (only
+/// where the box ∩ Ω is a sliver).
+const FOOTPRINT_TRIES: usize = 64;
+
+/// The starting points of one pixel's walks by [`WosOptions::footprint`].
+struct Starts {
+    centre: [f64; 2],
+    /// Pixel size, for `Pixel` footprints.
+    size: Option<[f64; 2]>,
+    /// Whether the box may leave Ω (its centre is within half a diagonal of the boundary).
+    clipped: bool,
+}
+
+impl Starts {
+    fn new(domain: &Domain, grid: &PixelGrid, pixel: usize, footprint: Filter) -> Self {
+        let centre = grid.centre_of(pixel);
+        let [hx, hy] = grid.pixel_size();
+        match footprint {
+            Filter::Point => Self { centre, size: None, clipped: false },
+            Filter::Pixel => {
+                let clipped = domain.closest_point(centre).distance <= 0.5 * hx.hypot(hy);
+                Self { centre, size: Some([hx, hy]), clipped }
+            }
+        }
+    }
+
+    /// The next start: the centre, or a uniform point of the box ∩ Ω (rejection sampling).
+    fn next(&self, domain: &Domain, rng: &mut Rng) -> [f64; 2] {
+        let Some([hx, hy]) = self.size else { return self.centre };
+        for _ in 0..FOOTPRINT_TRIES {
+            let p = [self.centre[0] + hx * rng.uniform(-0.5, 0.5), self.centre[1] + hy * rng.uniform(-0.5, 0.5)];
+            if !self.clipped || domain.contains(p) {
+                return p;
+            }
+        }
+        self.centre
+    }
+}
+
 /// The random stream of pixel `index`: SplitMix64 seeded by mixing `seed` and `index`.
 fn pixel_stream(seed: u64, index: usize) -> Rng {
     let a = Rng::new(seed).next_u64();
@@ -128,7 +180,8 @@ fn pixel_stream(seed: u64, index: usize) -> Rng {
     Rng::new(a ^ b.rotate_left(17))
 }
 
-/// Runs `walks` walks from each interior pixel centre, folding the exits of pixel `p` into an
+/// Runs `walks` walks from each interior pixel (from its centre, or from its box by
+/// [`WosOptions::footprint`]), folding the exits of pixel `p` into an
 /// accumulator made by `init` with `record`; `None` for exterior pixels.
 fn run_pixels<A: Send>(
     domain: &Domain,
@@ -151,11 +204,12 @@ fn run_pixels<A: Send>(
             if !inside[p] {
                 return (None, 0, 0);
             }
-            let start = grid.centre_of(p);
+            let starts = Starts::new(domain, grid, p, opts.footprint);
             let mut rng = pixel_stream(seed, p);
             let mut acc = init();
             let (mut steps, mut capped) = (0u64, 0u64);
             for _ in 0..walks {
+                let start = starts.next(domain, &mut rng);
                 let e = walk(domain, start, opts, &mut rng);
                 record(&mut acc, e.z);
                 steps += u64::from(e.steps);
@@ -203,8 +257,9 @@ pub fn harmonic_measure(
 ///
 /// For interior pixel `x` and bin `b` (`z ∈ [b/B, (b+1)/B)`), the density is
 /// `P_b(x) = n_b(x) / (N·Δz)` with `n_b` the number of the `N` walks that exit in bin `b` and
-/// `Δz = 1/B`, so `Σ_b P_b Δz = 1` and `u(x) ≈ Σ_b P_b(x) g(z_b) Δz`. Capped walks count at their
-/// nearest boundary point. Exterior pixels are 0.
+/// `Δz = 1/B`, so `Σ_b P_b Δz = 1` and `u(x) ≈ Σ_b P_b(x) g(z_b) Δz`. With the `Pixel`
+/// footprint the walks start uniformly over the pixel box ∩ Ω, so `P_b` is the pixel's average
+/// density. Capped walks count at their nearest boundary point. Exterior pixels are 0.
 pub fn harmonic_measure_with(
     domain: &Domain,
     width: u32,

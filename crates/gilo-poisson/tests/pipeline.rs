@@ -7,7 +7,8 @@ use gilo_fit::fit::Budget;
 use gilo_poisson::boundary::{eval_periodic, held_out_cases, lobes_1d};
 use gilo_poisson::kernel::{fit_config, fit_kernel, kernel_domain};
 use gilo_poisson::solve::solve;
-use gilo_poisson::{Domain, disk, wos};
+use gilo_poisson::{Domain, WosOptions, disk, wos};
+use gilo_raster::frame::Filter;
 use gilo_raster::image::Image;
 use gilo_raster::render::Backend;
 use std::sync::atomic::AtomicBool;
@@ -24,7 +25,9 @@ fn disk_error(u: &Image, g: &Mixture) -> f64 {
 #[test]
 fn disk_pipeline_against_the_closed_form() {
     let domain = Domain::builtin("disk").unwrap();
-    let reference = wos::harmonic_measure(&domain, 48, 48, 32, 1000, 1).unwrap();
+    // Pixel averages at 48², solved at 64²: the solve samples between the reference's pixels.
+    let opts = WosOptions::for_domain(&domain).with_footprint(Filter::Pixel);
+    let reference = wos::harmonic_measure_with(&domain, 48, 48, 32, 1000, 1, &opts).unwrap();
     let config = fit_config(Budget::Lobes(300), 800, 1);
     let (kernel, eval) =
         fit_kernel(&domain, &reference, config, Backend::Cpu, &AtomicBool::new(false), &mut |_| {}).unwrap();

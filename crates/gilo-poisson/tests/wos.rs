@@ -4,6 +4,7 @@
 use gilo_poisson::disk::closed_form_at;
 use gilo_poisson::wos::{self, WosOptions};
 use gilo_poisson::{Domain, ReferenceVolume};
+use gilo_raster::frame::Filter;
 use std::f64::consts::TAU;
 
 /// A smooth test boundary condition with a few harmonics and a bump.
@@ -53,6 +54,42 @@ fn wos_solve_matches_the_disk_closed_form() {
     assert_eq!(sol.stats.capped, 0);
     eprintln!("disk solve: {checked} pixels, worst |err|/σ = {worst:.2}, {:.1} steps/walk", sol.stats.steps_per_walk());
     assert!(checked > 40);
+}
+
+/// The closed form averaged over pixel `p`'s box ∩ disk, by the midpoint rule on a 32×32 sub-grid.
+fn pixel_average(disk: &Domain, grid: &gilo_poisson::PixelGrid, p: usize) -> f64 {
+    let ([cx, cy], [hx, hy], n) = (grid.centre_of(p), grid.pixel_size(), 32);
+    let (mut sum, mut count) = (0.0, 0);
+    for a in 0..n {
+        for b in 0..n {
+            let q = [cx + hx * ((a as f64 + 0.5) / n as f64 - 0.5), cy + hy * ((b as f64 + 0.5) / n as f64 - 0.5)];
+            if disk.contains(q) {
+                sum += closed_form_at(&g, q);
+                count += 1;
+            }
+        }
+    }
+    sum / f64::from(count)
+}
+
+#[test]
+fn pixel_footprint_walks_give_pixel_averages() {
+    let disk = Domain::builtin("disk").unwrap();
+    let (w, h, n) = (8, 8, 20_000);
+    let opts = WosOptions { epsilon: EPS, ..WosOptions::for_domain(&disk) }.with_footprint(Filter::Pixel);
+    let sol = wos::solve_with(&disk, &g, w, h, n, 12, &opts).unwrap();
+    let grid = disk.grid(w, h).unwrap();
+    let (mut worst, mut off_centre) = (0.0f64, 0.0f64);
+    for p in (0..grid.len()).filter(|&p| disk.contains(grid.centre_of(p))) {
+        let (u, se) = (f64::from(sol.image.data[p]), f64::from(sol.std_error.data[p]));
+        let average = pixel_average(&disk, &grid, p);
+        // 4σ, the ε-shell bias, and the sub-grid quadrature of the average.
+        assert!((u - average).abs() <= 4.0 * se + shell_bias() + 2e-3, "pixel {p}: {u} vs average {average}, σ {se}");
+        worst = worst.max((u - average).abs() / se);
+        off_centre = off_centre.max((closed_form_at(&g, grid.centre_of(p)) - average).abs() / se);
+    }
+    eprintln!("pixel footprint: worst |err|/σ = {worst:.2}; the centre values miss by up to {off_centre:.0}σ");
+    assert!(off_centre > 10.0, "the test cannot tell averages from centre values");
 }
 
 #[test]
@@ -115,12 +152,12 @@ fn results_do_not_depend_on_the_thread_count() {
 #[test]
 fn step_cap_is_counted_and_still_normalised() {
     let sq = Domain::builtin("square").unwrap();
-    let opts = WosOptions { epsilon: 1e-9, max_steps: 3 };
+    let opts = WosOptions { epsilon: 1e-9, max_steps: 3, ..WosOptions::for_domain(&sq) };
     let r = wos::harmonic_measure_with(&sq, 6, 6, 8, 40, 1, &opts).unwrap();
     assert!(r.stats.capped > 0 && r.stats.capped <= r.stats.walks);
     let mass: f64 = r.column(14).iter().map(|v| v * r.dz()).sum();
     assert!((mass - 1.0).abs() < 1e-6);
-    assert!(wos::harmonic_measure_with(&sq, 6, 6, 8, 40, 1, &WosOptions { epsilon: 0.0, max_steps: 3 }).is_err());
+    assert!(wos::harmonic_measure_with(&sq, 6, 6, 8, 40, 1, &WosOptions { epsilon: 0.0, ..opts }).is_err());
     assert!(wos::harmonic_measure(&sq, 6, 6, 0, 40, 1).is_err());
     assert!(wos::solve(&sq, &g, 6, 6, 0, 1).is_err());
     assert!(wos::solve(&sq, &|_| f64::NAN, 6, 6, 2, 1).is_err());
@@ -129,14 +166,15 @@ fn step_cap_is_counted_and_still_normalised() {
 #[test]
 fn reference_files_round_trip() {
     let occ = Domain::builtin("occluder").unwrap();
-    let r = wos::harmonic_measure(&occ, 9, 7, 8, 20, 3).unwrap();
+    let opts = WosOptions::for_domain(&occ).with_footprint(Filter::Pixel);
+    let r = wos::harmonic_measure_with(&occ, 9, 7, 8, 20, 3, &opts).unwrap();
     assert!(!r.periodic);
     let dir = std::env::temp_dir().join(format!("gilo-poisson-ref-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let path = dir.join("ref.safetensors");
     r.save(&path).unwrap();
     let back = ReferenceVolume::load(&path).unwrap();
-    assert_eq!(back, r);
+    assert_eq!((&back, back.options.footprint), (&r, Filter::Pixel));
     std::fs::write(&path, b"not a file").unwrap();
     let msg = ReferenceVolume::load(&path).unwrap_err().to_string();
     assert!(msg.contains("ref.safetensors"), "{msg}");

@@ -66,8 +66,10 @@ impl Frame {
     }
 }
 
-/// How a lobe is sampled at a pixel.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+/// How a lobe is sampled at a pixel (and, for references, what a pixel's value means: the value
+/// at its centre, or its average over the pixel box).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
 pub enum Filter {
     /// Point sampling at the pixel centre: `Σ w N(p; μ, Σ)`.
     #[default]

@@ -1,0 +1,37 @@
+//! A disk kernel's relative L2 error against the closed form over r ≤ 0.95, on the held-out
+//! boundary values and on narrow spikes at the axes and across the wrap, at several output
+//! sizes: `cargo run --release -p gilo-poisson --example disk_accuracy -- KERNEL [SIZE...]`
+//! (default sizes 64 128 256).
+
+use gilo_core::CullPolicy;
+use gilo_poisson::boundary::{eval_periodic, held_out_cases, spike_cases};
+use gilo_poisson::solve::solve;
+use gilo_poisson::{Domain, disk};
+use gilo_raster::render::Backend;
+
+fn main() -> gilo_core::Result<()> {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let Some(file) = args.first() else {
+        eprintln!("usage: disk_accuracy KERNEL [SIZE...]");
+        std::process::exit(2);
+    };
+    let kernel = gilo_core::io::read_mixture(std::path::Path::new(file))?;
+    let sizes: Vec<u32> =
+        if args.len() > 1 { args[1..].iter().filter_map(|a| a.parse().ok()).collect() } else { vec![64, 128, 256] };
+    let domain = Domain::builtin("disk")?;
+    let cases = [held_out_cases()?, spike_cases()?].concat();
+    print!("{:<16}", "case");
+    sizes.iter().for_each(|s| print!("{:>10}", format!("{s}²")));
+    println!();
+    for (name, g) in &cases {
+        print!("{name:<16}");
+        for &size in &sizes {
+            let f = |z: f64| eval_periodic(g, z).unwrap_or(f64::NAN);
+            let exact = disk::closed_form_image(&f, size, size)?;
+            let s = solve(&kernel, g, &domain, (size, size), &CullPolicy::NONE, Backend::Cpu)?;
+            print!("{:>9.2}%", 100.0 * disk::rel_l2_within(&s.image, &exact, 0.95)?);
+        }
+        println!();
+    }
+    Ok(())
+}
