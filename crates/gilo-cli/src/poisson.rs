@@ -40,11 +40,13 @@ pub struct InverseArgs {
     /// Target solution (EXR, 1 channel, over the domain's bounding box).
     #[arg(long)]
     target: PathBuf,
-    /// Lobes of the boundary mixture.
-    #[arg(long, default_value_t = 24)]
+    /// Lobes of the boundary mixture (spread evenly over z, width 1/lobes, weights by least
+    /// squares).
+    #[arg(long, default_value_t = 64)]
     lobes: usize,
-    /// Iterations.
-    #[arg(long, default_value_t = 300)]
+    /// Adam iterations refining means, widths and weights after the least-squares start (the
+    /// best parameters seen are kept).
+    #[arg(long, default_value_t = 0)]
     iters: usize,
     /// Output boundary mixture (.json or .safetensors).
     #[arg(short, long)]

@@ -1,6 +1,7 @@
 //! The inverse boundary-value problem (the paper's Fig. 14): with the kernel fixed, optimise the
-//! boundary mixture g so that the solve matches a target u. The solve is differentiable in closed
-//! form; for a kernel lobe (w, μx, μy, Σxx, Σxy, σyy) and an input lobe (v, m, s) with
+//! boundary mixture g so that the solve matches a target u. The solve is linear in g's weights,
+//! which start at their least-squares optimum on an even basis of lobes; Adam can then refine every
+//! parameter. The solve is differentiable in closed form; for a kernel lobe (w, μx, μy, Σxx, Σxy, σyy) and an input lobe (v, m, s) with
 //! `T = σyy + s`, `δ = m − μy`, `a = δ/T`, `N = e^{−δa/2}/√(2πT)` (MATH.md §2 with 1D y):
 //!
 //! ```text
@@ -11,24 +12,31 @@
 //! ```
 //!
 //! Input lobes are parameterised by (v, m, ρ = ln √s); on closed boundaries each acts with copies
-//! at z ± 1.
+//! at z ± 1. A pair whose z overlap `δa` exceeds [`Z_OVERLAP_CUTOFF`] is skipped: its output
+//! weight and every gradient term carry the factor `N`, below `e⁻¹⁸` of its peak there.
 
 use crate::domain::Domain;
 use crate::solve::solve_options;
-use gilo_core::{GiloError, Mixture, Result};
+use gilo_core::{GiloError, Mixture, Result, linalg};
 use gilo_fit::adam::{Adam, AdamConfig, ParamGroup, Schedule};
 use gilo_fit::loss::{ImageShape, LossKind, Mask, loss};
 use gilo_raster::image::Image;
 use gilo_raster::render::{Backend, render_backward, render_mixture};
 
+/// Pairs with a squared z Mahalanobis distance `δ²/T` above this are skipped (`N` below `e⁻¹⁸`
+/// of its peak).
+pub const Z_OVERLAP_CUTOFF: f64 = 36.0;
+
 /// Settings of the inverse solve.
 #[derive(Debug, Clone, Copy)]
 pub struct InverseOptions {
-    /// Lobes of the boundary mixture (initially spread evenly over z with zero weight).
+    /// Lobes of the boundary mixture (initially spread evenly over z, width 1/lobes, with
+    /// least-squares weights).
     pub lobes: usize,
-    /// Adam iterations.
+    /// Adam iterations refining every parameter after the least-squares start (0: none).
     pub iterations: usize,
-    /// Learning rate of the means and log-widths (weights use it relative to the target's scale).
+    /// Learning rate of the means and log-widths (weights use it relative to the target's scale);
+    /// small, since the start is already the best fit on its basis.
     pub lr: f64,
     /// Backend of the splats.
     pub backend: Backend,
@@ -36,7 +44,7 @@ pub struct InverseOptions {
 
 impl Default for InverseOptions {
     fn default() -> Self {
-        Self { lobes: 24, iterations: 300, lr: 2e-2, backend: Backend::Cpu }
+        Self { lobes: 64, iterations: 0, lr: 2e-3, backend: Backend::Cpu }
     }
 }
 
@@ -47,6 +55,17 @@ fn to_mixture(p: &[f64], k: usize) -> Result<Mixture> {
         g.push(&[p[j]], &[p[k + j]], &[(2.0 * p[2 * k + j]).exp()])?;
     }
     Ok(g)
+}
+
+/// One kernel-lobe × input-lobe pair of the forward solve, kept for the backward pass.
+#[derive(Debug, Clone, Copy)]
+struct Pair {
+    kernel: usize,
+    input: usize,
+    t: f64,
+    delta: f64,
+    a: f64,
+    n: f64,
 }
 
 /// A target solution prepared once: the splat options (with the interior patch mask) and the
@@ -79,14 +98,13 @@ impl<'a> InverseProblem<'a> {
         Ok(Self { kernel, target, k, shifts, options, mask })
     }
 
-    /// The forward solve for parameters `p = [v | m | ρ]`, its loss against the target (mean
-    /// squared error over the interior) and the gradient with respect to `p`.
-    pub fn loss_and_grad(&self, p: &[f64]) -> Result<(f64, Vec<f64>)> {
-        let (kernel, target, k, shifts) = (self.kernel, self.target, self.k, self.shifts);
+    /// The output mixture of parameters `p = [v | m | ρ]`, pair by pair (z-culled), with the
+    /// render options sized for it and the record of each output lobe's pair.
+    fn forward(&self, p: &[f64]) -> Result<(Mixture, Vec<Pair>, gilo_raster::render::RenderOptions)> {
+        let (kernel, k, shifts) = (self.kernel, self.k, self.shifts);
         if p.len() != 3 * k {
             return Err(GiloError::Dimension(format!("{} parameters for {k} lobes", p.len())));
         }
-        // Forward, pair by pair, recording which input lobe each output lobe came from.
         let mut out = Mixture::new(2, 1)?;
         let mut pairs = Vec::new();
         for j in 0..k {
@@ -99,23 +117,45 @@ impl<'a> InverseProblem<'a> {
                     let t = syy + s;
                     let delta = m - l.mean[2];
                     let a = delta / t;
+                    if delta * a > Z_OVERLAP_CUTOFF {
+                        continue;
+                    }
                     let n = (-0.5 * delta * a).exp() / (2.0 * std::f64::consts::PI * t).sqrt();
                     let mean = [l.mean[0] + sxy[0] * a, l.mean[1] + sxy[1] * a];
                     let cxy = c[1] - sxy[0] * sxy[1] / t;
                     let cov = [c[0] - sxy[0] * sxy[0] / t, cxy, cxy, c[4] - sxy[1] * sxy[1] / t];
                     out.push(&[l.weight[0] * v * n], &mean, &cov)?;
-                    pairs.push((i, j, t, delta, a, n));
+                    pairs.push(Pair { kernel: i, input: j, t, delta, a, n });
                 }
             }
         }
-        let opts = &self.options;
+        // The patch ids were sized for every pair; all are the interior's id.
+        let mut options = self.options.clone();
+        if let Some(m) = options.mask.as_mut() {
+            m.patch_ids.truncate(out.len());
+        }
+        Ok((out, pairs, options))
+    }
+
+    /// The solve for parameters `p = [v | m | ρ]` (0 outside the domain).
+    pub fn render(&self, p: &[f64]) -> Result<Image> {
+        let (out, _, options) = self.forward(p)?;
+        render_mixture(&out, &options)
+    }
+
+    /// The forward solve for parameters `p = [v | m | ρ]`, its loss against the target (mean
+    /// squared error over the interior) and the gradient with respect to `p`.
+    pub fn loss_and_grad(&self, p: &[f64]) -> Result<(f64, Vec<f64>)> {
+        let (kernel, target, k) = (self.kernel, self.target, self.k);
+        let (out, pairs, options) = self.forward(p)?;
+        let opts = &options;
         let img = render_mixture(&out, opts)?;
         let shape = ImageShape { width: target.width as usize, height: target.height as usize, channels: 1 };
         let l = loss(&LossKind::L2, shape, &img.data, &target.data, Some(Mask::U8(&self.mask)))?;
         let dimg = Image::from_data(target.width, target.height, 1, l.grad)?;
         let lg = render_backward(&out, opts, &dimg)?;
         let mut grad = vec![0.0; 3 * k];
-        for (o, &(i, j, t, delta, a, n)) in pairs.iter().enumerate() {
+        for (o, &Pair { kernel: i, input: j, t, delta, a, n }) in pairs.iter().enumerate() {
             let kl = kernel.lobe(i);
             let (w, c) = (kl.weight[0], kl.cov);
             let sxy = [c[2], c[5]];
@@ -135,7 +175,44 @@ impl<'a> InverseProblem<'a> {
     }
 }
 
-/// Solves the inverse problem from an even, zero-weight start; returns g and the loss history.
+/// The weights `v` that minimise the interior squared error for the current means and widths
+/// of `p`, in closed form: the solve is linear in `v`, `u = Σ_j v_j B_j`, so `v` solves the
+/// normal equations `(BᵀB + λI) v = Bᵀt` (Cholesky, with a ridge λ of 10⁻⁹ of the mean
+/// diagonal). Each basis image `B_j` is one unit-weight lobe's solve.
+fn least_squares_weights(problem: &InverseProblem<'_>, domain: &Domain, p: &mut [f64]) -> Result<()> {
+    let k = problem.k;
+    let single = InverseProblem::new(problem.kernel, domain, problem.target, 1, problem.options.backend)?;
+    let inside: Vec<usize> = problem.mask.iter().enumerate().filter(|(_, m)| **m != 0).map(|(i, _)| i).collect();
+    let basis = (0..k)
+        .map(|j| {
+            let image = single.render(&[1.0, p[k + j], p[2 * k + j]])?;
+            Ok(inside.iter().map(|&i| f64::from(image.data[i])).collect::<Vec<f64>>())
+        })
+        .collect::<Result<Vec<_>>>()?;
+    let target: Vec<f64> = inside.iter().map(|&i| f64::from(problem.target.data[i])).collect();
+    let dot = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(x, y)| x * y).sum::<f64>();
+    let mut gram = vec![0.0; k * k];
+    for a in 0..k {
+        for b in 0..=a {
+            gram[a * k + b] = dot(&basis[a], &basis[b]);
+            gram[b * k + a] = gram[a * k + b];
+        }
+    }
+    let mut rhs: Vec<f64> = basis.iter().map(|b| dot(b, &target)).collect();
+    let ridge = 1e-9 * (0..k).map(|a| gram[a * k + a]).sum::<f64>().max(f64::MIN_POSITIVE) / k as f64;
+    (0..k).for_each(|a| gram[a * k + a] += ridge);
+    if !linalg::cholesky_in_place(&mut gram, k) {
+        return Err(GiloError::InvalidArgument("the target does not determine the boundary weights".into()));
+    }
+    linalg::forward_solve_in_place(&gram, k, &mut rhs);
+    linalg::backward_solve_transposed_in_place(&gram, k, &mut rhs);
+    p[..k].copy_from_slice(&rhs);
+    Ok(())
+}
+
+/// Solves the inverse problem: lobes spread evenly over z, their weights by
+/// [`least_squares_weights`], then Adam on every parameter. Returns the best g seen and the loss
+/// history (its first entry is the least-squares start).
 pub fn solve_inverse(
     kernel: &Mixture,
     domain: &Domain,
@@ -149,6 +226,8 @@ pub fn solve_inverse(
         p[k + j] = (j as f64 + 0.5) / k as f64;
         p[2 * k + j] = (1.0 / k as f64).ln();
     }
+    let problem = InverseProblem::new(kernel, domain, target, k, o.backend)?;
+    least_squares_weights(&problem, domain, &mut p)?;
     let schedule = Schedule::ExponentialTo { final_factor: 0.1, steps: o.iterations as u64 };
     let groups = vec![
         ParamGroup::per_lobe("weight", o.lr * scale.max(1e-6), 1, k).with_schedule(schedule),
@@ -156,12 +235,17 @@ pub fn solve_inverse(
         ParamGroup::per_lobe("log_sigma", o.lr, 1, k).with_schedule(schedule),
     ];
     let mut adam = Adam::new(AdamConfig::default(), groups)?;
-    let problem = InverseProblem::new(kernel, domain, target, k, o.backend)?;
-    let mut history = Vec::with_capacity(o.iterations);
-    for _ in 0..o.iterations {
+    let mut history = Vec::with_capacity(o.iterations + 1);
+    let mut best = (f64::INFINITY, p.clone());
+    for step in 0..=o.iterations {
         let (value, grad) = problem.loss_and_grad(&p)?;
         history.push(value);
-        adam.step(&mut p, &grad)?;
+        if value < best.0 {
+            best = (value, p.clone());
+        }
+        if step < o.iterations {
+            adam.step(&mut p, &grad)?;
+        }
     }
-    Ok((to_mixture(&p, k)?, history))
+    Ok((to_mixture(&best.1, k)?, history))
 }

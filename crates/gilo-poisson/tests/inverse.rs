@@ -70,21 +70,22 @@ fn inverse_recovers_boundary_values_from_a_target_solution() {
     let (kernel, domain) = (ring_kernel(), Domain::builtin("disk").unwrap());
     let truth = boundary(&[(1.0, 0.25, 0.06), (-0.5, 0.6, 0.05), (0.7, 0.97, 0.04)]);
     let target = solve(&kernel, &truth, &domain, (48, 48), &CullPolicy::NONE, Backend::Cpu).unwrap().image;
-    let start = std::time::Instant::now();
-    let (g, history) =
-        solve_inverse(&kernel, &domain, &target, &InverseOptions { lobes: 16, iterations: 300, ..Default::default() })
-            .unwrap();
-    let seconds = start.elapsed().as_secs_f64();
-    let got = solve(&kernel, &g, &domain, (48, 48), &CullPolicy::NONE, Backend::Cpu).unwrap().image;
-    let num: f64 = got.data.iter().zip(&target.data).map(|(a, b)| (*a as f64 - *b as f64).powi(2)).sum();
     let den: f64 = target.data.iter().map(|b| (*b as f64).powi(2)).sum();
-    let rel = (num / den).sqrt();
-    println!(
-        "inverse: rel L2 of u {rel:.4} after {} iterations in {seconds:.2} s; loss {:.3e} → {:.3e}",
-        history.len(),
-        history[0],
-        history[history.len() - 1]
-    );
-    assert!(history[history.len() - 1] < 1e-2 * history[0], "loss must fall by 100×");
-    assert!(rel < 0.06, "u matches the target: {rel}");
+    let mut previous = f64::INFINITY;
+    for iterations in [0, 60] {
+        let start = std::time::Instant::now();
+        let (g, history) =
+            solve_inverse(&kernel, &domain, &target, &InverseOptions { lobes: 16, iterations, ..Default::default() })
+                .unwrap();
+        let seconds = start.elapsed().as_secs_f64();
+        assert_eq!(history.len(), iterations + 1);
+        let got = solve(&kernel, &g, &domain, (48, 48), &CullPolicy::NONE, Backend::Cpu).unwrap().image;
+        let num: f64 = got.data.iter().zip(&target.data).map(|(a, b)| (*a as f64 - *b as f64).powi(2)).sum();
+        let rel = (num / den).sqrt();
+        println!("inverse: rel L2 of u {rel:.4} after {iterations} Adam iterations in {seconds:.2} s");
+        assert!(rel < 0.06, "u matches the target: {rel}");
+        // Refinement keeps the best parameters seen, so it never loses to the least-squares start.
+        assert!(rel <= previous * (1.0 + 1e-6), "{rel} after refinement, {previous} before");
+        previous = rel;
+    }
 }
