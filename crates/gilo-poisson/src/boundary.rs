@@ -86,16 +86,25 @@ pub fn fit_samples(samples: &[(f64, f64)], lobes: usize) -> Result<Mixture> {
     Ok(m)
 }
 
-/// Adds copies of the lobes that reach past either end of [0, 1) shifted by ∓1, so a periodic
-/// boundary's lobe near z = 0 also acts near z = 1 (and vice versa).
-pub fn wrap_periodic(g: &Mixture) -> Result<Mixture> {
+/// Pairs of a kernel lobe and an input lobe whose squared z Mahalanobis distance `δ²/(σz² + s)`
+/// exceeds this are negligible: their overlap `N` is below `e⁻¹⁸` of its peak.
+pub const Z_OVERLAP_CUTOFF: f64 = 36.0;
+
+/// Adds the copies at z ± 1 of g's lobes that meet some lobe of `kernel` (an `(x | z)` kernel)
+/// within [`Z_OVERLAP_CUTOFF`], so a periodic boundary's lobe near z = 0 also acts near z = 1
+/// (and vice versa). The reach is the kernel's too: a kernel lobe broad in z near z = 0.95 meets
+/// the copy at 1.3 of an input lobe at 0.3, however narrow that lobe is.
+pub fn wrap_periodic(g: &Mixture, kernel: &Mixture) -> Result<Mixture> {
+    let z = kernel.dim().checked_sub(1).ok_or_else(|| GiloError::Dimension("the kernel has no z".into()))?;
+    let last = kernel.dim() * kernel.dim() - 1;
     let mut out = g.clone();
     for lobe in g.lobes() {
-        let reach = 8.0 * lobe.cov[0].sqrt();
         for shift in [-1.0, 1.0] {
-            let z = lobe.mean[0] + shift;
-            if z + reach > 0.0 && z - reach < 1.0 {
-                out.push(lobe.weight, &[z], lobe.cov)?;
+            let m = lobe.mean[0] + shift;
+            let meets =
+                kernel.lobes().any(|k| (m - k.mean[z]).powi(2) <= Z_OVERLAP_CUTOFF * (k.cov[last] + lobe.cov[0]));
+            if meets {
+                out.push(lobe.weight, &[m], lobe.cov)?;
             }
         }
     }

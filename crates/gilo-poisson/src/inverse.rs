@@ -15,6 +15,7 @@
 //! at z ± 1. A pair whose z overlap `δa` exceeds [`Z_OVERLAP_CUTOFF`] is skipped: its output
 //! weight and every gradient term carry the factor `N`, below `e⁻¹⁸` of its peak there.
 
+use crate::boundary::Z_OVERLAP_CUTOFF;
 use crate::domain::Domain;
 use crate::solve::solve_options;
 use gilo_core::{GiloError, Mixture, Result, linalg};
@@ -22,10 +23,6 @@ use gilo_fit::adam::{Adam, AdamConfig, ParamGroup, Schedule};
 use gilo_fit::loss::{ImageShape, LossKind, Mask, loss};
 use gilo_raster::image::Image;
 use gilo_raster::render::{Backend, render_backward, render_mixture};
-
-/// Pairs with a squared z Mahalanobis distance `δ²/T` above this are skipped (`N` below `e⁻¹⁸`
-/// of its peak).
-pub const Z_OVERLAP_CUTOFF: f64 = 36.0;
 
 /// Settings of the inverse solve.
 #[derive(Debug, Clone, Copy)]

@@ -46,7 +46,7 @@ pub fn solve(
     policy: &CullPolicy,
     backend: Backend,
 ) -> Result<Solution> {
-    let input = if domain.is_periodic() { wrap_periodic(g)? } else { g.clone() };
+    let input = if domain.is_periodic() { wrap_periodic(g, kernel)? } else { g.clone() };
     let t0 = Instant::now();
     let (output, stats) = ops::apply(kernel, &input, policy)?;
     let t1 = Instant::now();

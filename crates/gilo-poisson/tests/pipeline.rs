@@ -60,11 +60,27 @@ fn disk_pipeline_against_the_closed_form() {
 
 #[test]
 fn periodic_wrap_makes_a_lobe_at_z_0_act_near_z_1() {
+    use gilo_poisson::boundary::wrap_periodic;
+    // A kernel of lobes narrow in z (σz = 0.02) at z = 0.05, 0.5, 0.95, optionally with one broad
+    // in z (σz = 0.3) at 0.9.
+    let kernel = |broad: bool| {
+        let mut k = Mixture::new_kernel(3, 2, 1).unwrap();
+        let zs: &[(f64, f64)] = if broad { &[(0.9, 0.3)] } else { &[(0.05, 0.02), (0.5, 0.02), (0.95, 0.02)] };
+        for &(z, sz) in zs {
+            k.push(&[1.0], &[0.0, 0.0, z], &[0.1, 0.0, 0.0, 0.0, 0.1, 0.0, 0.0, 0.0, sz * sz]).unwrap();
+        }
+        k
+    };
     let g = lobes_1d(&[(1.0, 0.01, 0.03)]).unwrap();
-    let wrapped = gilo_poisson::boundary::wrap_periodic(&g).unwrap();
+    let wrapped = wrap_periodic(&g, &kernel(false)).unwrap();
     assert_eq!(wrapped.len(), 2);
     assert!((wrapped.lobe(1).mean[0] - 1.01).abs() < 1e-12);
     assert!((eval_periodic(&g, 0.99).unwrap() - eval_periodic(&g, -0.01).unwrap()).abs() < 1e-12);
+    // A narrow lobe mid-way needs no copy against narrow kernel lobes, but both against a lobe
+    // broad in z, however narrow the input is.
+    let mid = lobes_1d(&[(1.0, 0.5, 0.01)]).unwrap();
+    assert_eq!(wrap_periodic(&mid, &kernel(false)).unwrap().len(), 1);
+    assert_eq!(wrap_periodic(&mid, &kernel(true)).unwrap().len(), 3);
 }
 
 #[test]
