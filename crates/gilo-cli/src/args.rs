@@ -29,10 +29,15 @@ pub fn load_json(path: &Path) -> Result<serde_json::Value, GiloError> {
 
 /// Writes a JSON value atomically.
 pub fn write_json(path: &Path, value: &serde_json::Value) -> Result<(), GiloError> {
+    let text = serde_json::to_string_pretty(value).map_err(|e| GiloError::Format(e.to_string()).in_file(path))?;
+    write_text(path, &(text + "\n"))
+}
+
+/// Writes text atomically.
+pub fn write_text(path: &Path, text: &str) -> Result<(), GiloError> {
     let located = |e: std::io::Error| GiloError::Io(e).in_file(path);
     let mut f = AtomicFile::create(path).map_err(located)?;
-    serde_json::to_writer_pretty(&mut f, value).map_err(|e| located(e.into()))?;
-    f.write_all(b"\n").map_err(located)?;
+    f.write_all(text.as_bytes()).map_err(located)?;
     f.commit().map_err(located)
 }
 
@@ -58,4 +63,16 @@ pub fn parse_size(text: &str) -> Result<(u32, u32), GiloError> {
         return Err(bad());
     }
     Ok((w, h))
+}
+
+/// The median wall time of `repeats` runs of `f` (at least one), in seconds.
+pub fn median_seconds(repeats: usize, mut f: impl FnMut() -> Result<(), GiloError>) -> Result<f64, GiloError> {
+    let mut t = Vec::with_capacity(repeats.max(1));
+    for _ in 0..repeats.max(1) {
+        let start = std::time::Instant::now();
+        f()?;
+        t.push(start.elapsed().as_secs_f64());
+    }
+    t.sort_by(f64::total_cmp);
+    Ok(t[t.len() / 2])
 }

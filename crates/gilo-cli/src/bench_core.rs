@@ -1,11 +1,11 @@
 //! `gilo bench core`: pairs per second of apply, engine against the plain O(I·J) loop, with and
 //! without culling, all measured in one run (the ratios are what to compare on a noisy machine).
 
+use crate::args::median_seconds;
 use clap::Args;
 use gilo_core::synthetic::apply_bench_case;
 use gilo_core::{CullPolicy, GiloError, ops, reference};
 use serde_json::json;
-use std::time::Instant;
 
 /// Options of `gilo bench core`.
 #[derive(Args)]
@@ -22,17 +22,6 @@ pub struct BenchCoreArgs {
     /// Also write the figures as JSON here.
     #[arg(long)]
     json: Option<std::path::PathBuf>,
-}
-
-fn median_seconds(repeats: usize, mut f: impl FnMut() -> Result<(), GiloError>) -> Result<f64, GiloError> {
-    let mut t = Vec::with_capacity(repeats);
-    for _ in 0..repeats.max(1) {
-        let start = Instant::now();
-        f()?;
-        t.push(start.elapsed().as_secs_f64());
-    }
-    t.sort_by(f64::total_cmp);
-    Ok(t[t.len() / 2])
 }
 
 /// Runs the benchmark and prints a table.

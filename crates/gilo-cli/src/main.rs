@@ -6,12 +6,14 @@ mod args;
 mod bench_core;
 mod bench_fit;
 mod bench_raster;
+mod bench_spectral;
 mod demo;
 mod fit;
 mod mix;
 mod poisson;
 mod poisson_demo;
 mod render;
+mod spectral;
 
 use clap::{Parser, Subcommand};
 use gilo_core::GiloError;
@@ -36,6 +38,9 @@ enum Command {
     /// Precomputed Poisson kernels: reference, fit, solve, and the WoS baseline.
     #[command(subcommand)]
     Poisson(poisson::PoissonCommand),
+    /// Fluorescent spectral materials: fitted spectra, hybrid operators, closed-form colours.
+    #[command(subcommand)]
+    Spectral(spectral::SpectralCommand),
     /// Measured speed summaries (ratios within one run).
     #[command(subcommand)]
     Bench(BenchCommand),
@@ -51,6 +56,8 @@ enum BenchCommand {
     Fit(bench_fit::BenchFitArgs),
     /// Lobes/s and Gaussian-pixel evaluations/s of the rasteriser: CPU, naive loop, GPU.
     Raster(bench_raster::BenchRasterArgs),
+    /// ns per call of the fixed-size spectral path (apply, compose, sample) against the general one.
+    Spectral(bench_spectral::BenchSpectralArgs),
 }
 
 fn run(cli: Cli) -> Result<(), GiloError> {
@@ -58,9 +65,11 @@ fn run(cli: Cli) -> Result<(), GiloError> {
         Command::Mix(cmd) => mix::run(cmd),
         Command::Fit(cmd) => fit::run(cmd),
         Command::Poisson(cmd) => poisson::run(cmd),
+        Command::Spectral(cmd) => spectral::run(cmd),
         Command::Bench(BenchCommand::Core(a)) => bench_core::run(a),
         Command::Bench(BenchCommand::Fit(a)) => bench_fit::run(a),
         Command::Bench(BenchCommand::Raster(a)) => bench_raster::run(a),
+        Command::Bench(BenchCommand::Spectral(a)) => bench_spectral::run(a),
         Command::Demo(a) => demo::run(a),
     }
 }

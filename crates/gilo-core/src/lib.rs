@@ -7,12 +7,15 @@
 
 pub mod cull;
 pub mod error;
+pub mod hybrid;
 pub mod io;
 pub mod linalg;
 pub mod mixture;
 pub mod ops;
 mod pairwise;
 pub mod reference;
+pub mod small;
+pub mod stochastic;
 pub mod synthetic;
 
 pub use cull::{CullPolicy, CullStats};

@@ -85,13 +85,20 @@ pub fn apply_stream(
     options: StreamOptions,
     sink: &mut dyn FnMut(Mixture) -> Result<()>,
 ) -> Result<CullStats> {
+    let (left, right, template) = apply_sides(kernel, input)?;
+    pairwise_stream(&left, &right, policy, &template, config(options), sink)
+}
+
+/// The validated operands of [`apply`] as the pairwise engine pairs them, with the result's
+/// shape: kernel `(x; y)` against input `(–; y)`.
+pub(crate) fn apply_sides(kernel: &Mixture, input: &Mixture) -> Result<(PairSide, PairSide, Mixture)> {
     let template = apply_template(kernel, input)?;
     kernel.validate()?;
     input.validate()?;
     let (nx, ny) = kernel.kernel_split("the applied kernel")?;
     let left = PairSide::from_mixture(kernel, &range(0, nx), &range(nx, nx + ny));
     let right = PairSide::from_mixture(input, &[], &range(0, ny));
-    pairwise_stream(&left, &right, policy, &template, config(options), sink)
+    Ok((left, right, template))
 }
 
 fn config(options: StreamOptions) -> StreamConfig {
@@ -125,6 +132,13 @@ pub fn compose_stream(
     options: StreamOptions,
     sink: &mut dyn FnMut(Mixture) -> Result<()>,
 ) -> Result<CullStats> {
+    let (left, right, template) = compose_sides(k1, k2)?;
+    pairwise_stream(&left, &right, policy, &template, config(options), sink)
+}
+
+/// The validated operands of [`compose`] as the pairwise engine pairs them, with the result's
+/// shape: K1 `(x; y)` against K2 `(z; y)`.
+pub(crate) fn compose_sides(k1: &Mixture, k2: &Mixture) -> Result<(PairSide, PairSide, Mixture)> {
     let template = compose_template(k1, k2)?;
     k1.validate()?;
     k2.validate()?;
@@ -132,7 +146,7 @@ pub fn compose_stream(
     let (_, nz) = k2.kernel_split("K2")?;
     let left = PairSide::from_mixture(k1, &range(0, nx), &range(nx, nx + ny));
     let right = PairSide::from_mixture(k2, &range(ny, ny + nz), &range(0, ny));
-    pairwise_stream(&left, &right, policy, &template, config(options), sink)
+    Ok((left, right, template))
 }
 
 /// Runs an uncull pairing to completion into `template`.
@@ -241,6 +255,17 @@ pub fn product(a: &Mixture, b: &Mixture) -> Result<Mixture> {
 /// (MATH.md §6, a Kalman update): `N(z; μ, Σ) N(Hz; m, s) = N(m; Hμ, HΣHᵀ + s) N(z; μ + G(m − Hμ), Σ − GHΣ)`
 /// with `G = ΣHᵀ(HΣHᵀ + s)⁻¹`. The result keeps `a`'s dim and kernel split.
 pub fn partial_product(a: &Mixture, coords: &[usize], b: &Mixture) -> Result<Mixture> {
+    let (left, right, template) = partial_product_sides(a, coords, b)?;
+    pair_all(&left, &right, template)
+}
+
+/// The validated operands of [`partial_product`] as the pairwise engine pairs them, with the
+/// result's shape: `a (z; Hz)` against `b (–; Hz)`.
+pub(crate) fn partial_product_sides(
+    a: &Mixture,
+    coords: &[usize],
+    b: &Mixture,
+) -> Result<(PairSide, PairSide, Mixture)> {
     check_coords(a, coords, "partial product")?;
     if b.dim() != coords.len() {
         return Err(GiloError::Dimension(format!(
@@ -256,7 +281,7 @@ pub fn partial_product(a: &Mixture, coords: &[usize], b: &Mixture) -> Result<Mix
     template.set_out_dim(a.out_dim())?;
     let left = PairSide::from_mixture(a, &range(0, a.dim()), coords);
     let right = PairSide::from_mixture(b, &[], &range(0, b.dim()));
-    pair_all(&left, &right, template)
+    Ok((left, right, template))
 }
 
 /// The inner product `∫ A(z) B(z) dz = Σ_ij w_i w_j N(μ_i; μ_j, Σ_i + Σ_j)`, per channel.

@@ -192,6 +192,11 @@ fn pair_mass<const DY: usize>(a: &PairSide, i: usize, b: &PairSide, j: usize) ->
     Some(PairMass { chol, whitened, density })
 }
 
+/// The error for a pair whose `T = K_a + K_b` fails its Cholesky factorisation.
+fn key_sum_not_spd(i: usize) -> GiloError {
+    GiloError::NotSpd { index: i, why: "sum of key covariances is not positive definite".into() }
+}
+
 /// Writes the pair's output mean (`DO` values) and covariance (`DO×DO`) by the update in the
 /// module docs.
 #[inline(always)]
@@ -445,9 +450,7 @@ fn run_item_dims<const DO: usize, const DY: usize>(
             add_weighted(&mut dropped_exact, left.weight(i), wr, m, true);
             continue;
         }
-        let Some(pm) = pair_mass::<DY>(left, i, right, j) else {
-            return Err(GiloError::NotSpd { index: i, why: "sum of key covariances is not positive definite".into() });
-        };
+        let pm = pair_mass::<DY>(left, i, right, j).ok_or_else(|| key_sum_not_spd(i))?;
         let density = pm.density;
         weight.fill(0.0);
         add_weighted(weight, left.weight(i), wr, density, false);
@@ -474,6 +477,22 @@ fn add_weighted(acc: &mut [f64], wa: &[f64], wb: &[f64], density: f64, absolute:
     }
 }
 
+/// Calls `visit(i, N(δ; 0, T))` for every left lobe `i` against right lobe `j`, in order: the
+/// mass-only half of the pair formula (module docs), shared by every pass that needs no lobes.
+#[inline(always)]
+fn right_lobe_densities<const DY: usize>(
+    left: &PairSide,
+    right: &PairSide,
+    j: usize,
+    mut visit: impl FnMut(usize, f64),
+) -> Result<()> {
+    for i in 0..left.len {
+        let pm = pair_mass::<DY>(left, i, right, j).ok_or_else(|| key_sum_not_spd(i))?;
+        visit(i, pm.density);
+    }
+    Ok(())
+}
+
 /// `Σ_ij w_i w_j N(m_j; m_i, K_i + K_j)` over all pairs: the total mass of the pairing, which
 /// is the inner product `∫ A·B` when the key is every coordinate.
 pub(crate) fn pairwise_total_mass(left: &PairSide, right: &PairSide) -> Result<Vec<f64>> {
@@ -483,13 +502,9 @@ pub(crate) fn pairwise_total_mass(left: &PairSide, right: &PairSide) -> Result<V
         .into_par_iter()
         .map(|j| {
             let mut acc = vec![0.0; channels];
-            for i in 0..left.len {
-                let pm = pair_mass::<DY>(left, i, right, j).ok_or(GiloError::NotSpd {
-                    index: i,
-                    why: "sum of covariances is not positive definite".into(),
-                })?;
-                add_weighted(&mut acc, left.weight(i), right.weight(j), pm.density, false);
-            }
+            right_lobe_densities::<DY>(left, right, j, |i, density| {
+                add_weighted(&mut acc, left.weight(i), right.weight(j), density, false)
+            })?;
             Ok(acc)
         })
         .collect::<Result<Vec<_>>>())?;
@@ -501,4 +516,58 @@ pub(crate) fn pairwise_total_mass(left: &PairSide, right: &PairSide) -> Result<V
         }
     }
     Ok(total)
+}
+
+/// One sequential pass over every pair's mass `U_ij = w_i w_j N(m_j; m_i, K_i + K_j)` (per
+/// channel, MATH.md §2) without building any output lobe: `visit(i, j, U_ij)`, ordered by right
+/// index, then left index, as [`pairwise_stream`] orders its lobes. Sequential, so that a
+/// consumer drawing random numbers (stochastic summation) is deterministic.
+pub(crate) fn pairwise_masses(
+    left: &PairSide,
+    right: &PairSide,
+    mut visit: impl FnMut(usize, usize, &[f64]),
+) -> Result<()> {
+    let channels = broadcast_channels(left.channels, right.channels)?;
+    let mut mass = vec![0.0; channels];
+    with_const_dim!(left.key_dim, DY => (0..right.len).try_for_each(|j| {
+        right_lobe_densities::<DY>(left, right, j, |i, density| {
+            mass.fill(0.0);
+            add_weighted(&mut mass, left.weight(i), right.weight(j), density, false);
+            visit(i, j, &mass);
+        })
+    }))
+}
+
+/// The exact output lobes (weight = pair mass, mean and covariance by the module-docs update) of
+/// the listed pairs `(left i, right j)`, in the listed order, with `template`'s shape: the lobes
+/// [`pairwise_stream`] would emit for those pairs, without touching the others.
+pub(crate) fn pairwise_lobes(
+    left: &PairSide,
+    right: &PairSide,
+    pairs: &[(usize, usize)],
+    template: &Mixture,
+) -> Result<Mixture> {
+    let channels = broadcast_channels(left.channels, right.channels)?;
+    let (d, dy) = (left.free_dim + right.free_dim, left.key_dim);
+    if dy != right.key_dim || template.dim() != d || template.channels() != channels {
+        return Err(GiloError::Dimension(format!(
+            "internal pairing mismatch: key dims {dy} vs {}, output dim {d} vs {}",
+            right.key_dim,
+            template.dim()
+        )));
+    }
+    let n = pairs.len();
+    let (mut w, mut m, mut cv) = (vec![0.0; n * channels], vec![0.0; n * d], vec![0.0; n * d * d]);
+    with_const_dim!(d, DO => with_const_dim!(dy, DY => {
+        let (mut mean, mut cov) = ([0.0; DO], [[0.0; DO]; DO]);
+        for (k, &(i, j)) in pairs.iter().enumerate() {
+            let pm = pair_mass::<DY>(left, i, right, j).ok_or_else(|| key_sum_not_spd(i))?;
+            add_weighted(&mut w[k * channels..(k + 1) * channels], left.weight(i), right.weight(j), pm.density, false);
+            pair_lobe::<DO, DY>(&pm, left, i, right, j, &mut mean, &mut cov);
+            m[k * DO..(k + 1) * DO].copy_from_slice(&mean);
+            cv[k * DO * DO..(k + 1) * DO * DO].copy_from_slice(cov.as_flattened());
+        }
+        Ok(())
+    }))?;
+    Ok(template.with_storage(w, m, cv))
 }

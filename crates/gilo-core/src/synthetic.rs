@@ -94,3 +94,29 @@ pub fn apply_bench_case(
     let input = spread_input(&mut rng, n_input, ny, 10.0, 0.1)?;
     Ok((kernel, input))
 }
+
+/// The spectral hybrid benchmark problem of `benches/spectral_small.rs` (MATH.md §7), over
+/// wavelengths in nm: an off-diagonal kernel of 8 fluorescence lobes (absorption at λi in
+/// 300–600, re-emission 20–150 nm redder, σ 5–60, correlation in ±0.6, mixed-sign weights), a
+/// diagonal of 6 reflectance lobes (means 300–830, σ 20–80, mixed-sign weights) and a 4-lobe
+/// input spectrum (means 300–830, σ 1–80). Returns `(off, diag, input)`.
+pub fn spectral_bench_case(rng: &mut Rng) -> Result<(Mixture, Mixture, Mixture)> {
+    let mut off = Mixture::new_kernel(2, 1, 1)?;
+    for _ in 0..8 {
+        let li = rng.uniform(300.0, 600.0);
+        let (so, si) = (rng.uniform(5.0, 60.0), rng.uniform(5.0, 60.0));
+        let c = rng.uniform(-0.6, 0.6) * so * si;
+        off.push(&[rng.uniform(-0.05, 0.3)], &[li + rng.uniform(20.0, 150.0), li], &[so * so, c, c, si * si])?;
+    }
+    let spectrum = |rng: &mut Rng, n: usize, s: (f64, f64), w: (f64, f64)| -> Result<Mixture> {
+        let mut m = Mixture::new(1, 1)?;
+        for _ in 0..n {
+            let sigma = rng.uniform(s.0, s.1);
+            m.push(&[rng.uniform(w.0, w.1)], &[rng.uniform(300.0, 830.0)], &[sigma * sigma])?;
+        }
+        Ok(m)
+    };
+    let diag = spectrum(rng, 6, (20.0, 80.0), (-0.1, 1.0))?;
+    let input = spectrum(rng, 4, (1.0, 80.0), (0.1, 1.0))?;
+    Ok((off, diag, input))
+}

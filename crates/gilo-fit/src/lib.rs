@@ -2,6 +2,7 @@
 //! pipeline), with every backward pass written by hand and checked by finite differences.
 
 pub mod adam;
+pub mod curve;
 pub mod density;
 pub mod fit;
 pub mod init;

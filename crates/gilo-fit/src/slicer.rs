@@ -41,18 +41,33 @@ pub trait Slicer: Sync {
     fn bounds(&self) -> Vec<[f64; 2]>;
 }
 
-/// A single 2D image over `[0, 1]²`: fitting a 2D mixture directly (the slice is the identity).
+/// A single 2D image over a world rectangle (default `[0, 1]²`): fitting a 2D mixture directly
+/// (the slice is the identity).
 pub struct ImageSlicer {
     image: Image,
+    domain: [f64; 4],
+    filter: Filter,
 }
 
 impl ImageSlicer {
-    /// Wraps an image.
+    /// Wraps an image over `[0, 1]²`, pixel-averaged.
     pub fn new(image: Image) -> Result<Self> {
         if image.width == 0 || image.height == 0 {
             return Err(GiloError::InvalidArgument("the image is empty".into()));
         }
-        Ok(Self { image })
+        Ok(Self { image, domain: [0.0, 0.0, 1.0, 1.0], filter: Filter::Pixel })
+    }
+
+    /// The same image over the world rectangle `[x0, y0, x1, y1]` (render convention).
+    pub fn with_domain(mut self, domain: [f64; 4]) -> Result<Self> {
+        self.domain = checked_domain(domain)?;
+        Ok(self)
+    }
+
+    /// The same image with pixels sampled by `filter` (default `Pixel`: pixel averages).
+    pub fn with_filter(mut self, filter: Filter) -> Self {
+        self.filter = filter;
+        self
     }
 }
 
@@ -71,13 +86,23 @@ impl Slicer for ImageSlicer {
             spec: SliceSpec::marginal(2, &[0, 1])?,
             reference: self.image.clone(),
             mask: None,
-            domain: [0.0, 0.0, 1.0, 1.0],
-            filter: Filter::Pixel,
+            domain: self.domain,
+            filter: self.filter,
         })
     }
     fn bounds(&self) -> Vec<[f64; 2]> {
-        vec![[0.0, 1.0]; 2]
+        let [x0, y0, x1, y1] = self.domain;
+        vec![[x0, x1], [y0, y1]]
     }
+}
+
+/// Checks a world rectangle `[x0, y0, x1, y1]`: finite, with `x1 > x0` and `y1 > y0`.
+fn checked_domain(domain: [f64; 4]) -> Result<[f64; 4]> {
+    let [x0, y0, x1, y1] = domain;
+    if !(domain.iter().all(|v| v.is_finite()) && x1 > x0 && y1 > y0) {
+        return Err(GiloError::InvalidArgument(format!("bad slice domain {domain:?}")));
+    }
+    Ok(domain)
 }
 
 /// A stack of K 2D images over a world rectangle (default `[0, 1]²`); slice k sits at
@@ -110,11 +135,7 @@ impl VolumeSlicer {
 
     /// The same stack over the world rectangle `[x0, y0, x1, y1]` (render convention).
     pub fn with_domain(mut self, domain: [f64; 4]) -> Result<Self> {
-        let [x0, y0, x1, y1] = domain;
-        if !(domain.iter().all(|v| v.is_finite()) && x1 > x0 && y1 > y0) {
-            return Err(GiloError::InvalidArgument(format!("bad slice domain {domain:?}")));
-        }
-        self.domain = domain;
+        self.domain = checked_domain(domain)?;
         Ok(self)
     }
 

@@ -1,12 +1,15 @@
 //! Mixture files, chosen by extension: `.json` (the interchange format) and `.safetensors`
-//! (large mixtures). Both round-trip every f64 exactly. Writes are atomic: data goes to a
-//! temporary file in the target's folder, which is renamed over the target only on success.
+//! (large mixtures), and hybrid operator files ([`read_hybrid`], [`write_hybrid`]) likewise.
+//! Both round-trip every f64 exactly. Writes are atomic: data goes to a temporary file in the
+//! target's folder, which is renamed over the target only on success.
 
 mod atomic;
+mod hybrid;
 mod json;
 mod safetensors;
 
 pub use atomic::AtomicFile;
+pub use hybrid::{HYBRID_TAG, read_hybrid, write_hybrid};
 
 use crate::error::{GiloError, Result};
 use crate::mixture::Mixture;

@@ -1,5 +1,6 @@
 //! Safetensors mixtures: tensors `weight [n, C]`, `mean [n, d]`, `cov [n, d, d]`, all F64
 //! little-endian, with `dim`, `out_dim`, `channels` and the JSON `meta` in `__metadata__`.
+//! Files holding several mixtures (hybrid operators) store each under a name prefix.
 
 use super::{AtomicFile, check_chunk};
 use crate::error::{GiloError, Result};
@@ -15,30 +16,49 @@ fn bad(msg: impl Into<String>) -> GiloError {
 
 const TENSORS: [&str; 3] = ["weight", "mean", "cov"];
 
-/// Parses a safetensors mixture (shape checks only; the caller validates SPD).
-pub(super) fn parse(bytes: &[u8]) -> Result<Mixture> {
+/// The `__metadata__.format` tag of a mixture file.
+pub(super) const MIXTURE_TAG: &str = "gilo-mixture";
+
+/// A parsed safetensors file: its `__metadata__` strings and its tensors.
+pub(super) struct Parsed<'a> {
+    meta: std::collections::HashMap<String, String>,
+    tensors: SafeTensors<'a>,
+}
+
+/// Parses the header and checks `__metadata__.format`: it must be `tag` when present, and must be
+/// present when `required`.
+pub(super) fn open<'a>(bytes: &'a [u8], tag: &str, required: bool) -> Result<Parsed<'a>> {
     let (_, header) = SafeTensors::read_metadata(bytes).map_err(|e| bad(format!("invalid safetensors: {e}")))?;
-    let meta = header.metadata().as_ref().ok_or_else(|| bad("missing __metadata__ (dim, channels)"))?;
+    let meta = header.metadata().clone().ok_or_else(|| bad("missing __metadata__ (dim, channels)"))?;
+    match meta.get("format") {
+        Some(found) if found != tag => return Err(bad(format!("this is a \"{found}\" file, not a \"{tag}\" file"))),
+        None if required => return Err(bad(format!("metadata lacks \"format\" (expected \"{tag}\")"))),
+        _ => {}
+    }
+    let tensors = SafeTensors::deserialize(bytes).map_err(|e| bad(format!("invalid safetensors: {e}")))?;
+    Ok(Parsed { meta, tensors })
+}
+
+/// Reads the mixture stored as tensors `{prefix}weight`, `{prefix}mean`, `{prefix}cov` with
+/// metadata `{prefix}dim`, `{prefix}out_dim`, `{prefix}channels`, `{prefix}meta` (shape checks
+/// only; the caller validates SPD).
+pub(super) fn read_part(file: &Parsed<'_>, prefix: &str) -> Result<Mixture> {
+    let meta = &file.meta;
     let field = |k: &str| -> Result<Option<usize>> {
-        meta.get(k)
-            .map(|v| v.parse::<usize>().map_err(|_| bad(format!("metadata \"{k}\" is not an integer: {v}"))))
+        meta.get(&format!("{prefix}{k}"))
+            .map(|v| v.parse::<usize>().map_err(|_| bad(format!("metadata \"{prefix}{k}\" is not an integer: {v}"))))
             .transpose()
     };
-    let dim = field("dim")?.ok_or_else(|| bad("metadata lacks \"dim\""))?;
+    let dim = field("dim")?.ok_or_else(|| bad(format!("metadata lacks \"{prefix}dim\"")))?;
     let channels = field("channels")?.unwrap_or(1);
     let mut m = Mixture::new(dim, channels)?;
     m.set_out_dim(field("out_dim")?)?;
-    if let Some(s) = meta.get("meta") {
-        m.meta = serde_json::from_str::<Value>(s)
-            .ok()
-            .and_then(|v| v.as_object().cloned())
-            .ok_or_else(|| bad("metadata \"meta\" is not a JSON object"))?;
-    }
-    let tensors = SafeTensors::deserialize(bytes).map_err(|e| bad(format!("invalid safetensors: {e}")))?;
+    m.meta = read_meta(file, &format!("{prefix}meta"))?;
     let mut data = Vec::new();
     let mut n = None;
     for (name, tail) in TENSORS.iter().zip([vec![channels], vec![dim], vec![dim, dim]]) {
-        let t = tensors.tensor(name).map_err(|_| bad(format!("missing tensor \"{name}\"")))?;
+        let name = format!("{prefix}{name}");
+        let t = file.tensors.tensor(&name).map_err(|_| bad(format!("missing tensor \"{name}\"")))?;
         if t.dtype() != Dtype::F64 {
             return Err(bad(format!("tensor \"{name}\" is {:?}, expected F64", t.dtype())));
         }
@@ -58,6 +78,91 @@ pub(super) fn parse(bytes: &[u8]) -> Result<Mixture> {
         m.push(&data[0][i * c..(i + 1) * c], &data[1][i * d..(i + 1) * d], &data[2][i * d * d..(i + 1) * d * d])?;
     }
     Ok(m)
+}
+
+/// The JSON object stored as a string under metadata `key` (empty when absent).
+pub(super) fn read_meta(file: &Parsed<'_>, key: &str) -> Result<Map<String, Value>> {
+    file.meta.get(key).map_or(Ok(Map::new()), |s| {
+        serde_json::from_str::<Value>(s)
+            .ok()
+            .and_then(|v| v.as_object().cloned())
+            .ok_or_else(|| bad(format!("metadata \"{key}\" is not a JSON object")))
+    })
+}
+
+/// Parses a safetensors mixture (shape checks only; the caller validates SPD).
+pub(super) fn parse(bytes: &[u8]) -> Result<Mixture> {
+    read_part(&open(bytes, MIXTURE_TAG, false)?, "")
+}
+
+/// A safetensors header under construction: F64 tensor entries laid out back to back, and the
+/// `__metadata__` strings.
+pub(super) struct Header {
+    tensors: Map<String, Value>,
+    metadata: Map<String, Value>,
+    offset: usize,
+}
+
+impl Header {
+    /// An empty header whose metadata carries `format = tag`.
+    pub(super) fn new(tag: &str) -> Self {
+        let mut metadata = Map::new();
+        metadata.insert("format".into(), tag.into());
+        Self { tensors: Map::new(), metadata, offset: 0 }
+    }
+
+    /// Adds the entries of an `n`-lobe mixture part as [`read_part`] reads them; its data must
+    /// follow the data of earlier parts, as `weight`, `mean`, `cov`.
+    pub(super) fn part(
+        &mut self,
+        prefix: &str,
+        n: usize,
+        dim: usize,
+        out_dim: Option<usize>,
+        channels: usize,
+        meta: &Map<String, Value>,
+    ) -> Result<()> {
+        for (name, shape) in TENSORS.iter().zip([vec![n, channels], vec![n, dim], vec![n, dim, dim]]) {
+            let bytes = 8 * shape.iter().product::<usize>();
+            let offsets = [self.offset, self.offset + bytes];
+            self.tensors
+                .insert(format!("{prefix}{name}"), json!({"dtype": "F64", "shape": shape, "data_offsets": offsets}));
+            self.offset += bytes;
+        }
+        self.metadata.insert(format!("{prefix}dim"), dim.to_string().into());
+        if let Some(k) = out_dim {
+            self.metadata.insert(format!("{prefix}out_dim"), k.to_string().into());
+        }
+        self.metadata.insert(format!("{prefix}channels"), channels.to_string().into());
+        self.meta(&format!("{prefix}meta"), meta)
+    }
+
+    /// Stores `meta` as a JSON string under `key`.
+    pub(super) fn meta(&mut self, key: &str, meta: &Map<String, Value>) -> Result<()> {
+        let text = serde_json::to_string(meta).map_err(std::io::Error::from)?;
+        self.metadata.insert(key.into(), Value::String(text));
+        Ok(())
+    }
+
+    /// Writes the 8-byte header length and the header JSON, padded to a multiple of 8 bytes.
+    pub(super) fn write(mut self, out: &mut impl Write) -> Result<()> {
+        self.tensors.insert("__metadata__".into(), Value::Object(self.metadata));
+        let mut text = serde_json::to_vec(&self.tensors).map_err(std::io::Error::from)?;
+        while text.len() % 8 != 0 {
+            text.push(b' ');
+        }
+        out.write_all(&(text.len() as u64).to_le_bytes())?;
+        out.write_all(&text)?;
+        Ok(())
+    }
+}
+
+/// Writes values as F64 little-endian tensor data.
+pub(super) fn write_f64s(out: &mut impl Write, values: &[f64]) -> Result<()> {
+    for v in values {
+        out.write_all(&v.to_le_bytes())?;
+    }
+    Ok(())
 }
 
 /// Streams each tensor to its own temporary file, then assembles header + data on finish.
@@ -82,43 +187,17 @@ impl SafetensorsWriter {
     pub(super) fn push(&mut self, chunk: &Mixture) -> Result<()> {
         check_chunk(chunk, self.dim, self.channels)?;
         for (part, values) in self.parts.iter_mut().zip([chunk.weights(), chunk.means(), chunk.covs()]) {
-            for v in values {
-                part.write_all(&v.to_le_bytes())?;
-            }
+            write_f64s(part, values)?;
         }
         self.len += chunk.len();
         Ok(())
     }
 
     pub(super) fn finish(mut self, meta: &Map<String, Value>) -> Result<()> {
-        let (n, c, d) = (self.len, self.channels, self.dim);
-        let shapes = [vec![n, c], vec![n, d], vec![n, d, d]];
-        let mut header = Map::new();
-        let mut offset = 0usize;
-        for (name, shape) in TENSORS.iter().zip(&shapes) {
-            let bytes = 8 * shape.iter().product::<usize>();
-            header.insert(
-                (*name).into(),
-                json!({"dtype": "F64", "shape": shape, "data_offsets": [offset, offset + bytes]}),
-            );
-            offset += bytes;
-        }
-        let mut m = Map::new();
-        m.insert("format".into(), "gilo-mixture".into());
-        m.insert("dim".into(), d.to_string().into());
-        if let Some(k) = self.out_dim {
-            m.insert("out_dim".into(), k.to_string().into());
-        }
-        m.insert("channels".into(), c.to_string().into());
-        m.insert("meta".into(), Value::String(serde_json::to_string(meta).map_err(std::io::Error::from)?));
-        header.insert("__metadata__".into(), Value::Object(m));
-        let mut text = serde_json::to_vec(&header).map_err(std::io::Error::from)?;
-        while text.len() % 8 != 0 {
-            text.push(b' ');
-        }
+        let mut header = Header::new(MIXTURE_TAG);
+        header.part("", self.len, self.dim, self.out_dim, self.channels, meta)?;
         let mut out = AtomicFile::create(&self.target)?;
-        out.write_all(&(text.len() as u64).to_le_bytes())?;
-        out.write_all(&text)?;
+        header.write(&mut out)?;
         for part in &mut self.parts {
             let mut f = part.reopen_for_reading()?;
             std::io::copy(&mut f, &mut out)?;
