@@ -50,6 +50,7 @@
 //! Data with no positive sample gives an empty mixture. Callers that want to reject negative data
 //! check it first.
 
+use gilo_core::linalg;
 use gilo_core::{GiloError, Mixture, Result};
 
 /// [`curve_residual_jacobian`] and the reported errors evaluate a lobe only within this many
@@ -736,32 +737,12 @@ fn block(u: [&[f64]; 3], v: [&[f64]; 3]) -> [[f64; 3]; 3] {
 /// Solves `M x = b` for SPD `M` (`m × m`, row-major, overwritten by its Cholesky factor); false
 /// when `M` is not numerically positive definite.
 fn cholesky_solve(mat: &mut [f64], m: usize, b: &[f64], x: &mut [f64]) -> bool {
-    for j in 0..m {
-        let mut d = mat[j * m + j];
-        for k in 0..j {
-            d -= mat[j * m + k] * mat[j * m + k];
-        }
-        if !(d > 0.0 && d.is_finite()) {
-            return false;
-        }
-        let ljj = d.sqrt();
-        mat[j * m + j] = ljj;
-        for i in j + 1..m {
-            let mut s = mat[i * m + j];
-            for k in 0..j {
-                s -= mat[i * m + k] * mat[j * m + k];
-            }
-            mat[i * m + j] = s / ljj;
-        }
+    if !linalg::cholesky_in_place(mat, m) {
+        return false;
     }
-    for i in 0..m {
-        let s = b[i] - (0..i).map(|k| mat[i * m + k] * x[k]).sum::<f64>();
-        x[i] = s / mat[i * m + i];
-    }
-    for i in (0..m).rev() {
-        let s = x[i] - (i + 1..m).map(|k| mat[k * m + i] * x[k]).sum::<f64>();
-        x[i] = s / mat[i * m + i];
-    }
+    x.copy_from_slice(b);
+    linalg::forward_solve_in_place(mat, m, x);
+    linalg::backward_solve_transposed_in_place(mat, m, x);
     x.iter().all(|v| v.is_finite())
 }
 
@@ -776,111 +757,33 @@ fn normal_tail(z: f64) -> f64 {
     0.5 * erfc(z.abs() * std::f64::consts::FRAC_1_SQRT_2)
 }
 
-/// The complementary error function `erfc(x) = (2/√π) ∫_x^∞ e^{−t²} dt`, to about 1 ulp.
-///
-/// Ported from FreeBSD msun `s_erf.c` (as in the `libm` crate), which carries this notice:
-/// Copyright (C) 1993 by Sun Microsystems, Inc. All rights reserved. Developed at SunPro, a Sun
-/// Microsystems, Inc. business. Permission to use, copy, modify, and distribute this software is
-/// freely granted, provided that this notice is preserved.
-///
-/// `|x| < 0.84375`: `erfc = 1 − x − x R(x²)`; `|x| < 1.25`: `erfc = 1 − c − P(s)/Q(s)`,
-/// `s = |x| − 1`; `|x| < 28`: `erfc = exp(−x² − 0.5625 + R(1/x²)/S(1/x²)) / x`; then 0 (or 2).
+/// The complementary error function `erfc(x) = (2/√π) ∫_x^∞ e^{−t²} dt`, to about 3e-13
+/// relative, from two classical expansions:
+/// - `|x| < 2`: `erf x = (2/√π) e^{−x²} Σ_n 2ⁿ x^{2n+1} / (1·3·5···(2n+1))`, a series of
+///   positive terms (no cancellation), and `erfc = 1 − erf`;
+/// - `2 ≤ |x| < 27.3`: Laplace's continued fraction
+///   `erfc x = (e^{−x²}/√π) / (x + (1/2)/(x + 1/(x + (3/2)/(x + 2/(x + …)))))`, 60 levels evaluated
+///   from the bottom up;
+/// - beyond, 0 (below the smallest subnormal); `erfc(−x) = 2 − erfc(x)`.
 fn erfc(x: f64) -> f64 {
-    const ERX: f64 = 0.8450629115104675;
-    const PP: [f64; 5] = [
-        0.12837916709551256,
-        -0.3250421072470015,
-        -0.02848174957559851,
-        -0.005770270296489442,
-        -2.3763016656650163e-05,
-    ];
-    const QQ: [f64; 5] =
-        [0.39791722395915535, 0.0650222499887673, 0.005081306281875766, 0.00013249473800432164, -3.960228278775368e-06];
-    const PA: [f64; 7] = [
-        -0.0023621185607526594,
-        0.41485611868374833,
-        -0.3722078760357013,
-        0.31834661990116175,
-        -0.11089469428239668,
-        0.035478304325618236,
-        -0.002166375594868791,
-    ];
-    const QA: [f64; 6] = [
-        0.10642088040084423,
-        0.540397917702171,
-        0.07182865441419627,
-        0.12617121980876164,
-        0.01363708391202905,
-        0.011984499846799107,
-    ];
-    const RA: [f64; 8] = [
-        -0.009864944034847148,
-        -0.6938585727071818,
-        -10.558626225323291,
-        -62.375332450326006,
-        -162.39666946257347,
-        -184.60509290671104,
-        -81.2874355063066,
-        -9.814329344169145,
-    ];
-    const SA: [f64; 8] = [
-        19.651271667439257,
-        137.65775414351904,
-        434.56587747522923,
-        645.3872717332679,
-        429.00814002756783,
-        108.63500554177944,
-        6.570249770319282,
-        -0.0604244152148581,
-    ];
-    const RB: [f64; 7] = [
-        -0.0098649429247001,
-        -0.799283237680523,
-        -17.757954917754752,
-        -160.63638485582192,
-        -637.5664433683896,
-        -1025.0951316110772,
-        -483.5191916086514,
-    ];
-    const SB: [f64; 7] = [
-        30.33806074348246,
-        325.7925129965739,
-        1536.729586084437,
-        3199.8582195085955,
-        2553.0504064331644,
-        474.52854120695537,
-        -22.44095244658582,
-    ];
-    // Horner: c[0] + s (c[1] + s (…)).
-    let poly = |c: &[f64], s: f64| c.iter().rev().fold(0.0, |acc, &v| acc * s + v);
+    const TWO_OVER_SQRT_PI: f64 = std::f64::consts::FRAC_2_SQRT_PI;
     if x.is_nan() {
         return x;
     }
-    let ax = x.abs();
-    if ax < 0.84375 {
-        if ax < 1.3877787807814457e-17 {
-            return 1.0 - x;
+    let a = x.abs();
+    let tail = if a < 2.0 {
+        let (a2, mut term, mut sum, mut n) = (a * a, a, a, 0.0);
+        while term > 1e-17 * sum {
+            n += 1.0;
+            term *= 2.0 * a2 / (2.0 * n + 1.0);
+            sum += term;
         }
-        let z = x * x;
-        let y = poly(&PP, z) / (1.0 + z * poly(&QQ, z));
-        return if x < 0.25 { 1.0 - (x + x * y) } else { 0.5 - (x - 0.5 + x * y) };
-    }
-    if ax >= 28.0 {
-        return if x < 0.0 { 2.0 } else { 0.0 };
-    }
-    let tail = if ax < 1.25 {
-        let s = ax - 1.0;
-        1.0 - ERX - poly(&PA, s) / (1.0 + s * poly(&QA, s))
+        1.0 - TWO_OVER_SQRT_PI * (-a2).exp() * sum
+    } else if a < 27.3 {
+        let f = (1..=60).rev().fold(a, |f, k| a + 0.5 * k as f64 / f);
+        0.5 * TWO_OVER_SQRT_PI * (-a * a).exp() / f
     } else {
-        let s = 1.0 / (ax * ax);
-        let (r, big_s) = if ax < 1.0 / 0.35 {
-            (poly(&RA, s), 1.0 + s * poly(&SA, s))
-        } else {
-            (poly(&RB, s), 1.0 + s * poly(&SB, s))
-        };
-        // z is ax with its low 32 bits cleared, so that z² is exact (msun's Note 1).
-        let z = f64::from_bits(ax.to_bits() & 0xffff_ffff_0000_0000);
-        (-z * z - 0.5625).exp() * ((z - ax) * (z + ax) + r / big_s).exp() / ax
+        0.0
     };
     if x < 0.0 { 2.0 - tail } else { tail }
 }
