@@ -6,6 +6,7 @@ mod args;
 mod bench_core;
 mod bench_fit;
 mod bench_raster;
+mod bench_scene;
 mod bench_spectral;
 mod demo;
 mod fit;
@@ -56,6 +57,8 @@ enum BenchCommand {
     Fit(bench_fit::BenchFitArgs),
     /// Lobes/s and Gaussian-pixel evaluations/s of the rasteriser: CPU, naive loop, GPU.
     Raster(bench_raster::BenchRasterArgs),
+    /// Rays/s of closest-hit and occlusion queries on the BVH against brute force.
+    Scene(bench_scene::BenchSceneArgs),
     /// ns per call of the fixed-size spectral path (apply, compose, sample) against the general one.
     Spectral(bench_spectral::BenchSpectralArgs),
 }
@@ -69,6 +72,7 @@ fn run(cli: Cli) -> Result<(), GiloError> {
         Command::Bench(BenchCommand::Core(a)) => bench_core::run(a),
         Command::Bench(BenchCommand::Fit(a)) => bench_fit::run(a),
         Command::Bench(BenchCommand::Raster(a)) => bench_raster::run(a),
+        Command::Bench(BenchCommand::Scene(a)) => bench_scene::run(a),
         Command::Bench(BenchCommand::Spectral(a)) => bench_spectral::run(a),
         Command::Demo(a) => demo::run(a),
     }

@@ -1,0 +1,9 @@
+//! gilo-scene: what the mesh pipelines (PRT, spectral path tracing) share below them:
+//! triangle meshes from OBJ, zstd-compressed OBJ and glTF/GLB ([`mesh`]), and closest-hit and
+//! occlusion ray queries over an obvhs BVH with a watertight triangle test ([`rays`]).
+
+pub mod mesh;
+pub mod rays;
+
+pub use mesh::Mesh;
+pub use rays::{Hit, PreparedRay, RayScene};
