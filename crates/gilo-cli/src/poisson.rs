@@ -5,7 +5,7 @@ use clap::{Args, Subcommand};
 use gilo_core::io::{read_mixture, write_mixture};
 use gilo_core::{CullPolicy, GiloError};
 use gilo_fit::fit::{FitConfig, checkpoint_path};
-use gilo_poisson::boundary::{eval_periodic, read_boundary};
+use gilo_poisson::boundary::{SpanValues, read_boundary};
 use gilo_poisson::kernel::{finish_kernel, fit_config, kernel_domain, kernel_slicer};
 use gilo_poisson::solve::solve;
 use gilo_poisson::wos::WosOptions;
@@ -219,7 +219,7 @@ pub fn run(cmd: PoissonCommand) -> Result<(), GiloError> {
         PoissonCommand::Solve(a) => {
             let kernel = read_mixture(&a.kernel)?;
             let domain = kernel_domain(&kernel).map_err(|e| e.in_file(&a.kernel))?;
-            let g = read_boundary(&a.boundary)?;
+            let g = read_boundary(&a.boundary, &domain.z_spans())?;
             let policy = CullPolicy { mass_eps: a.cull_mass, sigma_k: a.cull_sigma };
             policy.check()?;
             let s = solve(&kernel, &g, &domain, parse_size(&a.size)?, &policy, a.backend.parse()?)?;
@@ -232,8 +232,9 @@ pub fn run(cmd: PoissonCommand) -> Result<(), GiloError> {
         }
         PoissonCommand::Wos(a) => {
             let domain = Domain::load(&a.domain)?;
-            let g = read_boundary(&a.boundary)?;
-            let f = |z: f64| eval_periodic(&g, z).unwrap_or(0.0);
+            let g = read_boundary(&a.boundary, &domain.z_spans())?;
+            let values = SpanValues::new(&g, &domain.z_spans())?;
+            let f = |z: f64| values.eval(z);
             let (w, h) = parse_size(&a.size)?;
             let s = wos::solve(&domain, &f, w, h, a.walks, a.seed)?;
             write_with_preview(&s.image, &a.output)?;

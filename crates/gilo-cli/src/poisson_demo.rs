@@ -19,7 +19,7 @@ use gilo_fit::report::{HtmlPage, svg_plot};
 use gilo_poisson::baselines::VertexBaseline;
 use gilo_poisson::baselines::gauss1d::Gaussians1d;
 use gilo_poisson::baselines::haar::HaarTopK;
-use gilo_poisson::boundary::{eval_periodic, held_out_cases, spike_cases};
+use gilo_poisson::boundary::{SpanValues, held_out_cases, spike_cases};
 use gilo_poisson::kernel::{DISK_RECIPE, STAR_RECIPE, kernel_domain, make_kernel};
 use gilo_poisson::solve::{Solution, solve};
 use gilo_poisson::{Domain, disk, wos};
@@ -106,7 +106,8 @@ fn reference(
     walks: u32,
     mask: &[bool],
 ) -> Result<Reference, GiloError> {
-    let f = |z: f64| eval_periodic(g, z).unwrap_or(0.0);
+    let values = SpanValues::new(g, &domain.z_spans())?;
+    let f = |z: f64| values.eval(z);
     let t = Instant::now();
     if is_disk {
         let image = disk::closed_form_image(&f, size, size)?;
@@ -178,7 +179,8 @@ impl DomainRun<'_> {
             let r = reference(&self.domain, self.is_disk(), &g, size, self.args.reference_walks, &mask)?;
             let (ours, t_ours) = timed(5, || self.solve(&g, size, &policy, Backend::Cpu))?;
             let err = rel_l2(&ours.image, &r.image, &mask);
-            let f = |z: f64| eval_periodic(&g, z).unwrap_or(0.0);
+            let values = SpanValues::new(&g, &self.domain.z_spans())?;
+            let f = |z: f64| values.eval(z);
             let mut sweep = Vec::new();
             for walks in [1u32, 4, 16, 64, 256] {
                 let s = wos::solve(&self.domain, &f, size, size, walks, 100 + u64::from(walks))?;
@@ -270,8 +272,9 @@ impl DomainRun<'_> {
         let mut out = Vec::new();
         for (case, g) in spike_cases()? {
             let mut row = vec![case.to_string()];
+            let values = SpanValues::new(&g, &self.domain.z_spans())?;
             for size in sizes {
-                let f = |z: f64| eval_periodic(&g, z).unwrap_or(0.0);
+                let f = |z: f64| values.eval(z);
                 let exact = disk::closed_form_image(&f, size, size)?;
                 let ours = self.solve(&g, size, &CullPolicy::NONE, Backend::Cpu)?;
                 let err = disk::rel_l2_within(&ours.image, &exact, 0.95)?;
@@ -298,7 +301,8 @@ impl DomainRun<'_> {
         ];
         let exact = if self.is_disk() {
             // 500 narrow lobes: tabulate g finely rather than adapt a quadrature per pixel.
-            let samples: Vec<f64> = (0..16384).map(|k| eval_periodic(&g, k as f64 / 16384.0).unwrap_or(0.0)).collect();
+            let values = SpanValues::new(&g, &self.domain.z_spans())?;
+            let samples: Vec<f64> = (0..16384).map(|k| values.eval(k as f64 / 16384.0)).collect();
             Some(disk::closed_form_image_tabulated(&samples, size, size)?)
         } else {
             None
@@ -402,7 +406,8 @@ impl DomainRun<'_> {
         let cases = held_out_cases()?;
         for (_, g) in &cases {
             let r = reference(&self.domain, self.is_disk(), g, res, self.args.reference_walks, &mask)?;
-            let f = |z: f64| eval_periodic(g, z).unwrap_or(0.0);
+            let values = SpanValues::new(g, &self.domain.z_spans())?;
+            let f = |z: f64| values.eval(z);
             let ours = self.solve(g, res, &CullPolicy::NONE, Backend::Cpu)?;
             errors[0].2.push(rel_l2(&ours.image, &r.image, &mask));
             errors[1].2.push(rel_l2(&haar.solve(&f), &r.image, &mask));

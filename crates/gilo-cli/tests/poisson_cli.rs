@@ -3,7 +3,7 @@
 //! the ≤ 2% target on unseen boundary values; and `gilo poisson demo` writing its report.
 
 use gilo_core::CullPolicy;
-use gilo_poisson::boundary::{eval_periodic, held_out_cases, spike_cases};
+use gilo_poisson::boundary::{SpanValues, held_out_cases, spike_cases};
 use gilo_poisson::solve::solve;
 use gilo_poisson::{Domain, disk};
 use gilo_raster::render::Backend;
@@ -121,7 +121,8 @@ fn shipped_disk_kernel_meets_the_two_percent_target() {
     let cases = [held_out_cases().unwrap(), spike_cases().unwrap()].concat();
     for size in [128u32, 256] {
         for (name, g) in &cases {
-            let f = |z: f64| eval_periodic(g, z).unwrap();
+            let values = SpanValues::new(g, &domain.z_spans()).unwrap();
+            let f = |z: f64| values.eval(z);
             let exact = disk::closed_form_image(&f, size, size).unwrap();
             let s = solve(&kernel, g, &domain, (size, size), &CullPolicy::NONE, Backend::Cpu).unwrap();
             let err = disk::rel_l2_within(&s.image, &exact, 0.95).unwrap();

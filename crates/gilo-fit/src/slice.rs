@@ -26,6 +26,11 @@
 //! periodic extension `Σ_k f(·, v + k p)`. Each lobe emits its image at `v` and, where it is
 //! not negligible (`δᵀT⁻¹δ ≤` [`PERIODIC_IMAGE_MAHALANOBIS`]), at `v ± p`; the backward pass
 //! sums the images' gradients into their source lobe.
+//!
+//! A slice may also be restricted to one [`ZSpan`] of a fixed coordinate that lives on `[0, 1)`
+//! split into spans (the boundary parameter of a domain with several curves): only the lobes
+//! whose mean, taken modulo 1, lies in the span are sliced (at that reduced mean), with period
+//! `hi − lo` on a closed span and none on an open one, so that spans never share a lobe.
 
 use crate::params::MixtureGrad;
 use gilo_core::linalg::{self, LN_2PI, MAX_DIM};
@@ -44,6 +49,49 @@ pub struct SliceSpec {
     pub values: Vec<f64>,
     /// Period of the (single) fixed coordinate, for a periodic slice (see the module docs).
     pub period: Option<f64>,
+    /// The span of the (single) fixed coordinate whose lobes alone are sliced (module docs).
+    pub span: Option<ZSpan>,
+}
+
+/// One interval `[lo, hi)` of a coordinate on `[0, 1)`, closed (periodic with period `hi − lo`,
+/// like the boundary parameter along a closed curve) or open.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ZSpan {
+    /// Start of the span.
+    pub lo: f64,
+    /// End of the span (exclusive).
+    pub hi: f64,
+    /// Whether the span is periodic (its end joins its start).
+    pub closed: bool,
+}
+
+impl ZSpan {
+    /// The whole of `[0, 1)`, closed: a single closed curve.
+    pub const WHOLE_CLOSED: ZSpan = ZSpan { lo: 0.0, hi: 1.0, closed: true };
+
+    /// The span's length `hi − lo`, its period when closed.
+    pub fn period(&self) -> f64 {
+        self.hi - self.lo
+    }
+
+    /// The offsets of the images of a lobe of this span: `0`, and `∓(hi − lo)` when closed.
+    pub fn shifts(&self) -> Vec<f64> {
+        if self.closed { vec![0.0, -self.period(), self.period()] } else { vec![0.0] }
+    }
+}
+
+/// The index of the span of `spans` (sorted, covering `[0, 1)`) that holds `z` modulo 1.
+pub fn span_of(spans: &[ZSpan], z: f64) -> usize {
+    let z = z.rem_euclid(1.0);
+    spans.partition_point(|s| s.lo <= z).saturating_sub(1)
+}
+
+/// Whether `spans` are sorted, non-empty, contiguous and cover `[0, 1)`.
+pub fn spans_cover_unit(spans: &[ZSpan]) -> bool {
+    let contiguous = spans.windows(2).all(|w| w[0].hi == w[1].lo);
+    let ordered = spans.iter().all(|s| s.lo < s.hi);
+    contiguous && ordered && spans.first().is_some_and(|s| s.lo == 0.0) && spans.last().is_some_and(|s| s.hi == 1.0)
 }
 
 /// Periodic images with a squared Mahalanobis distance above this are dropped: their density is
@@ -54,14 +102,14 @@ impl SliceSpec {
     /// Conditioning on `fixed = values`, keeping every other coordinate in ascending order.
     pub fn condition(dim: usize, fixed: &[usize], values: &[f64]) -> Result<Self> {
         let keep = (0..dim).filter(|k| !fixed.contains(k)).collect();
-        let s = Self { keep, fixed: fixed.to_vec(), values: values.to_vec(), period: None };
+        let s = Self { keep, fixed: fixed.to_vec(), values: values.to_vec(), period: None, span: None };
         s.check(dim)?;
         Ok(s)
     }
 
     /// Marginal onto `keep`.
     pub fn marginal(dim: usize, keep: &[usize]) -> Result<Self> {
-        let s = Self { keep: keep.to_vec(), fixed: Vec::new(), values: Vec::new(), period: None };
+        let s = Self { keep: keep.to_vec(), fixed: Vec::new(), values: Vec::new(), period: None, span: None };
         s.check(dim)?;
         Ok(s)
     }
@@ -76,6 +124,20 @@ impl SliceSpec {
         }
         self.period = Some(period);
         Ok(self)
+    }
+
+    /// The same slice restricted to the lobes of `span` (module docs): periodic with period
+    /// `hi − lo` if the span is closed.
+    pub fn within(self, span: ZSpan) -> Result<Self> {
+        let mut s = if span.closed { self.periodic(span.period())? } else { self };
+        if s.fixed.len() != 1 || !(0.0 <= span.lo && span.lo < span.hi && span.hi <= 1.0) {
+            return Err(GiloError::InvalidArgument(format!(
+                "a span slice fixes exactly one coordinate and has 0 ≤ lo < hi ≤ 1 (got {} fixed, {span:?})",
+                s.fixed.len()
+            )));
+        }
+        s.span = Some(span);
+        Ok(s)
     }
 
     /// The offsets of the fixed value that a lobe may be sliced at: `0`, then `∓p` if periodic.
@@ -120,7 +182,8 @@ pub struct SliceCache {
 }
 
 /// Slices `m` by `spec`, returning the sliced mixture and the cache for [`slice_backward`].
-/// Without a period, sliced lobe `i` comes from lobe `i`; a periodic slice appends the images.
+/// Without a period or span, sliced lobe `i` comes from lobe `i`; a periodic slice appends the
+/// images, and a span slice skips the lobes of other spans.
 pub fn slice_forward(m: &Mixture, spec: &SliceSpec) -> Result<(Mixture, SliceCache)> {
     spec.check(m.dim())?;
     let d = m.dim();
@@ -139,6 +202,18 @@ pub fn slice_forward(m: &Mixture, spec: &SliceSpec) -> Result<(Mixture, SliceCac
     let mut w = vec![0.0; m.channels()];
     let (mut mean, mut cov) = (vec![0.0; f], vec![0.0; f * f]);
     for (i, lobe) in m.lobes().enumerate() {
+        // A span slice sees its own lobes only, each at its mean reduced modulo 1.
+        let reduction = match spec.span {
+            Some(span) => {
+                let mu = lobe.mean[spec.fixed[0]];
+                let reduced = mu.rem_euclid(1.0);
+                if !(span.lo <= reduced && reduced < span.hi) {
+                    continue;
+                }
+                mu - reduced
+            }
+            None => 0.0,
+        };
         let s = |r: usize, c: usize| lobe.cov[r * d + c];
         // T = Σkk and its inverse through Cholesky solves.
         let mut l = [0.0; MAX_DIM * MAX_DIM];
@@ -175,7 +250,8 @@ pub fn slice_forward(m: &Mixture, spec: &SliceSpec) -> Result<(Mixture, SliceCac
         }
         for &offset in spec.image_offsets() {
             let shift = offset * spec.period.unwrap_or(0.0);
-            let delta: Vec<f64> = (0..k).map(|r| spec.values[r] + shift - lobe.mean[spec.fixed[r]]).collect();
+            let delta: Vec<f64> =
+                (0..k).map(|r| spec.values[r] + shift + reduction - lobe.mean[spec.fixed[r]]).collect();
             let a: Vec<f64> = (0..k).map(|r| (0..k).map(|c| t_inv[r * k + c] * delta[c]).sum()).collect();
             let maha: f64 = delta.iter().zip(&a).map(|(x, y)| x * y).sum();
             if offset != 0.0 && maha > PERIODIC_IMAGE_MAHALANOBIS {
@@ -272,4 +348,43 @@ pub fn slice_backward(m: &Mixture, cache: &SliceCache, upstream: &MixtureGrad) -
         }
     }
     Ok(g)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A 2D mixture (x, z) of unit-weight lobes at the given z, σx = 0.1, σz = 0.05.
+    fn lobes_at(zs: &[f64]) -> Mixture {
+        let mut m = Mixture::new(2, 1).unwrap();
+        for &z in zs {
+            m.push(&[1.0], &[0.0, z], &[0.01, 0.0, 0.0, 0.0025]).unwrap();
+        }
+        m
+    }
+
+    #[test]
+    fn a_span_slice_sees_its_own_lobes_with_images_at_its_period() {
+        let (a, b) = (ZSpan { lo: 0.0, hi: 0.5, closed: true }, ZSpan { lo: 0.5, hi: 1.0, closed: false });
+        assert!(spans_cover_unit(&[a, b]) && !spans_cover_unit(&[b, a]));
+        assert_eq!((span_of(&[a, b], 0.49), span_of(&[a, b], 0.5), span_of(&[a, b], -0.2)), (0, 1, 1));
+        // Lobe 0 (z = 0.02) is span a's; lobe 1 (z = 0.52) is span b's; lobe 2 (z = 1.04) is a's,
+        // read at 0.04.
+        let m = lobes_at(&[0.02, 0.52, 1.04]);
+        let at = |v: f64, span: ZSpan| {
+            let spec = SliceSpec::condition(2, &[1], &[v]).unwrap().within(span).unwrap();
+            slice_forward(&m, &spec).unwrap().0
+        };
+        let density = |d: f64| (-0.5 * d * d / 0.0025).exp() / (std::f64::consts::TAU * 0.0025).sqrt();
+        // Near a's end, its lobes act through their images at +0.5; span b's lobe not at all.
+        let end = at(0.48, a);
+        let total: f64 = end.weights().iter().sum();
+        assert!((total - density(0.04) - density(0.06)).abs() < 1e-9 * total, "{total}");
+        // Span b is open: its lobe acts at 0.52 only, not through an image at 0.52 ± 0.5.
+        let open = at(0.98, b).weights().iter().sum::<f64>();
+        assert!((open - density(0.46)).abs() <= 1e-9 * open && open < 1e-9 * density(0.04), "{open}");
+        assert!(
+            SliceSpec::condition(2, &[1], &[0.1]).unwrap().within(ZSpan { lo: 0.5, hi: 0.4, closed: false }).is_err()
+        );
+    }
 }

@@ -5,7 +5,7 @@
 //! a [`SliceSpec`] (how to slice the N-d mixture), a reference image over a rectangular domain of
 //! the kept coordinates, and an optional mask.
 
-use crate::slice::SliceSpec;
+use crate::slice::{SliceSpec, ZSpan, span_of, spans_cover_unit};
 use gilo_core::{GiloError, Result};
 use gilo_raster::frame::Filter;
 use gilo_raster::image::Image;
@@ -107,13 +107,14 @@ fn checked_domain(domain: [f64; 4]) -> Result<[f64; 4]> {
 
 /// A stack of K 2D images over a world rectangle (default `[0, 1]²`); slice k sits at
 /// `z = (k + ½)/K` and is fitted through conditioning the 3D mixture at that z (MATH.md §3).
-/// This is the Poisson kernel's path. A periodic volume (z on a closed curve) is fitted as the
-/// period-1 extension in z: each slice sees the lobes' images at z ± 1 too.
+/// This is the Poisson kernel's path. With z split into spans (one per boundary curve), the
+/// slice at z sees only the lobes of z's span, and on a closed span their images at `z ± (hi −
+/// lo)` too (a single closed curve: the period-1 extension); see [`SliceSpec::within`].
 pub struct VolumeSlicer {
     slices: Vec<Image>,
     masks: Option<Vec<Vec<f32>>>,
     domain: [f64; 4],
-    periodic: bool,
+    spans: Vec<ZSpan>,
     filter: Filter,
 }
 
@@ -130,7 +131,7 @@ impl VolumeSlicer {
         {
             return Err(GiloError::Dimension("one W×H mask per slice is required".into()));
         }
-        Ok(Self { slices, masks, domain: [0.0, 0.0, 1.0, 1.0], periodic: false, filter: Filter::Pixel })
+        Ok(Self { slices, masks, domain: [0.0, 0.0, 1.0, 1.0], spans: Vec::new(), filter: Filter::Pixel })
     }
 
     /// The same stack over the world rectangle `[x0, y0, x1, y1]` (render convention).
@@ -139,10 +140,19 @@ impl VolumeSlicer {
         Ok(self)
     }
 
-    /// The same stack with z periodic (period 1) or not.
+    /// The same stack with z periodic (period 1: one closed span) or not (no spans).
     pub fn with_periodic_z(mut self, periodic: bool) -> Self {
-        self.periodic = periodic;
+        self.spans = if periodic { vec![ZSpan::WHOLE_CLOSED] } else { Vec::new() };
         self
+    }
+
+    /// The same stack with z split into `spans` (sorted, covering `[0, 1)`; empty: no split).
+    pub fn with_z_spans(mut self, spans: Vec<ZSpan>) -> Result<Self> {
+        if !(spans.is_empty() || spans_cover_unit(&spans)) {
+            return Err(GiloError::InvalidArgument(format!("z spans must tile [0, 1) in order, got {spans:?}")));
+        }
+        self.spans = spans;
+        Ok(self)
     }
 
     /// The same stack with pixels sampled by `filter` (default `Pixel`: pixel averages).
@@ -173,9 +183,10 @@ impl Slicer for VolumeSlicer {
             .get(index)
             .ok_or_else(|| GiloError::InvalidArgument(format!("slice {index} of {}", self.slices.len())))?
             .clone();
-        let spec = SliceSpec::condition(3, &[2], &[self.z(index)])?;
+        let z = self.z(index);
+        let spec = SliceSpec::condition(3, &[2], &[z])?;
         Ok(Slice {
-            spec: if self.periodic { spec.periodic(1.0)? } else { spec },
+            spec: if self.spans.is_empty() { spec } else { spec.within(self.spans[span_of(&self.spans, z)])? },
             reference,
             mask: self.masks.as_ref().map(|m| m[index].clone()),
             domain: self.domain,

@@ -4,7 +4,7 @@
 //! (default sizes 64 128 256).
 
 use gilo_core::CullPolicy;
-use gilo_poisson::boundary::{eval_periodic, held_out_cases, spike_cases};
+use gilo_poisson::boundary::{SpanValues, held_out_cases, spike_cases};
 use gilo_poisson::solve::solve;
 use gilo_poisson::{Domain, disk};
 use gilo_raster::render::Backend;
@@ -25,8 +25,9 @@ fn main() -> gilo_core::Result<()> {
     println!();
     for (name, g) in &cases {
         print!("{name:<16}");
+        let values = SpanValues::new(g, &domain.z_spans())?;
         for &size in &sizes {
-            let f = |z: f64| eval_periodic(g, z).unwrap_or(f64::NAN);
+            let f = |z: f64| values.eval(z);
             let exact = disk::closed_form_image(&f, size, size)?;
             let s = solve(&kernel, g, &domain, (size, size), &CullPolicy::NONE, Backend::Cpu)?;
             print!("{:>9.2}%", 100.0 * disk::rel_l2_within(&s.image, &exact, 0.95)?);

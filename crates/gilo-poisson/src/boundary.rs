@@ -1,18 +1,21 @@
 //! Boundary values g(z), z ∈ [0, 1), as a 1D mixture: read from a JSON/safetensors mixture, or
-//! fitted from `z,value` samples (CSV) by least squares on a fixed basis of periodic Gaussians.
+//! fitted from `z,value` samples (CSV) by least squares on a fixed basis of Gaussians per curve
+//! (periodic on closed curves), and read span by span ([`SpanValues`]).
 
+use crate::domain::{ZSpan, span_of};
 use gilo_core::io::read_mixture;
 use gilo_core::{GiloError, Mixture, Result, linalg};
 use std::path::Path;
 
 /// Reads boundary values: a 1D mixture file (`.json`, `.safetensors`), or a `.csv` of `z,value`
-/// rows fitted with [`fit_samples`] (64 basis lobes, or fewer for few samples).
-pub fn read_boundary(path: &Path) -> Result<Mixture> {
+/// rows fitted with [`fit_samples`] on `spans` (64 basis lobes over `[0, 1)`, or fewer for few
+/// samples).
+pub fn read_boundary(path: &Path, spans: &[ZSpan]) -> Result<Mixture> {
     let is_csv = path.extension().and_then(|e| e.to_str()).is_some_and(|e| e.eq_ignore_ascii_case("csv"));
     let m = if is_csv {
         let text = std::fs::read_to_string(path).map_err(|e| GiloError::Io(e).in_file(path))?;
         let samples = parse_csv(&text).map_err(|e| e.in_file(path))?;
-        fit_samples(&samples, (samples.len() / 2).clamp(1, 64)).map_err(|e| e.in_file(path))?
+        fit_samples(&samples, spans, (samples.len() / 2).clamp(1, 64)).map_err(|e| e.in_file(path))?
     } else {
         read_mixture(path)?
     };
@@ -45,19 +48,45 @@ fn parse_csv(text: &str) -> Result<Vec<(f64, f64)>> {
     Ok(out)
 }
 
-/// Fits `g(z) ≈ Σ_k w_k N(z; (k+½)/K, (1/K)²)` (evaluated periodically, with copies at z ± 1) to
-/// samples by ridge-regularised least squares on the normal equations (Cholesky).
-pub fn fit_samples(samples: &[(f64, f64)], lobes: usize) -> Result<Mixture> {
-    if lobes == 0 || samples.is_empty() {
-        return Err(GiloError::InvalidArgument("need ≥ 1 lobe and ≥ 1 sample".into()));
+/// Fits `g` span by span: on span `c` (of length `p_c`) with `n_c` samples (`z` taken modulo 1),
+/// `K_c = min(max(1, round(lobes·p_c)), max(1, n_c/2))` lobes `N(z; lo + (j+½)h, h²)`, `h = p_c/K_c`,
+/// by ridge-regularised least squares on the normal equations (Cholesky). On a closed span the
+/// basis is evaluated with its copies at `z ± p_c`, as [`SpanValues`] evaluates it; no basis
+/// lobe reaches another span. Every span needs a sample.
+pub fn fit_samples(samples: &[(f64, f64)], spans: &[ZSpan], lobes: usize) -> Result<Mixture> {
+    if lobes == 0 || samples.is_empty() || spans.is_empty() {
+        return Err(GiloError::InvalidArgument("need ≥ 1 lobe, ≥ 1 sample and ≥ 1 span".into()));
     }
-    let k = lobes;
-    let (s, var) = (1.0 / k as f64, (1.0 / k as f64).powi(2));
-    let basis = |j: usize, z: f64| -> f64 {
-        let c = (j as f64 + 0.5) * s;
-        [-1.0, 0.0, 1.0].iter().map(|sh| (-(z - c - sh).powi(2) / (2.0 * var)).exp()).sum::<f64>()
-            / (2.0 * std::f64::consts::PI * var).sqrt()
-    };
+    let mut m = Mixture::new(1, 1)?;
+    for (c, span) in spans.iter().enumerate() {
+        let own: Vec<(f64, f64)> =
+            samples.iter().filter(|(z, _)| span_of(spans, *z) == c).map(|&(z, v)| (z.rem_euclid(1.0), v)).collect();
+        if own.is_empty() {
+            return Err(GiloError::InvalidArgument(format!(
+                "no boundary sample on curve {c} (z in [{}, {}))",
+                span.lo, span.hi
+            )));
+        }
+        let k = ((lobes as f64 * span.period()).round() as usize).max(1).min((own.len() / 2).max(1));
+        let h = span.period() / k as f64;
+        let centre = |j: usize| span.lo + (j as f64 + 0.5) * h;
+        let shifts = span.shifts();
+        let basis = |j: usize, z: f64| -> f64 {
+            shifts.iter().map(|sh| (-(z - centre(j) - sh).powi(2) / (2.0 * h * h)).exp()).sum::<f64>()
+                / (std::f64::consts::TAU * h * h).sqrt()
+        };
+        let weights = least_squares(&own, k, basis)?;
+        for (j, w) in weights.iter().enumerate() {
+            m.push(&[*w], &[centre(j)], &[h * h])?;
+        }
+    }
+    m.meta.insert("provenance".into(), serde_json::json!({"fitted_from_samples": samples.len(), "lobes": m.len()}));
+    Ok(m)
+}
+
+/// The weights `w` minimising `Σ (Σ_j w_j basis(j, z) − v)²` over the samples, ridge 10⁻⁹ of
+/// the mean diagonal.
+fn least_squares(samples: &[(f64, f64)], k: usize, basis: impl Fn(usize, f64) -> f64) -> Result<Vec<f64>> {
     let mut ata = vec![0.0; k * k];
     let mut atb = vec![0.0; k];
     for &(z, v) in samples {
@@ -78,46 +107,92 @@ pub fn fit_samples(samples: &[(f64, f64)], lobes: usize) -> Result<Mixture> {
     }
     linalg::forward_solve_in_place(&ata, k, &mut atb);
     linalg::backward_solve_transposed_in_place(&ata, k, &mut atb);
-    let mut m = Mixture::new(1, 1)?;
-    for (j, w) in atb.iter().enumerate() {
-        m.push(&[*w], &[(j as f64 + 0.5) * s], &[var])?;
-    }
-    m.meta.insert("provenance".into(), serde_json::json!({"fitted_from_samples": samples.len(), "lobes": k}));
-    Ok(m)
+    Ok(atb)
 }
 
 /// Pairs of a kernel lobe and an input lobe whose squared z Mahalanobis distance `δ²/(σz² + s)`
 /// exceeds this are negligible: their overlap `N` is below `e⁻¹⁸` of its peak.
 pub const Z_OVERLAP_CUTOFF: f64 = 36.0;
 
-/// Adds the copies at z ± 1 of g's lobes that meet some lobe of `kernel` (an `(x | z)` kernel)
-/// within [`Z_OVERLAP_CUTOFF`], so a periodic boundary's lobe near z = 0 also acts near z = 1
-/// (and vice versa). The reach is the kernel's too: a kernel lobe broad in z near z = 0.95 meets
-/// the copy at 1.3 of an input lobe at 0.3, however narrow that lobe is.
-pub fn wrap_periodic(g: &Mixture, kernel: &Mixture) -> Result<Mixture> {
-    let z = kernel.dim().checked_sub(1).ok_or_else(|| GiloError::Dimension("the kernel has no z".into()))?;
-    let last = kernel.dim() * kernel.dim() - 1;
-    let mut out = g.clone();
-    for lobe in g.lobes() {
-        for shift in [-1.0, 1.0] {
-            let m = lobe.mean[0] + shift;
-            let meets =
-                kernel.lobes().any(|k| (m - k.mean[z]).powi(2) <= Z_OVERLAP_CUTOFF * (k.cov[last] + lobe.cov[0]));
-            if meets {
-                out.push(lobe.weight, &[m], lobe.cov)?;
-            }
-        }
+/// The lobes of `m` split by the span of their mean along `axis` (taken modulo 1, and stored so
+/// reduced): part `c` holds the lobes of span `c`, with `m`'s `out_dim`.
+pub fn split_by_span(m: &Mixture, spans: &[ZSpan], axis: usize) -> Result<Vec<Mixture>> {
+    let mut parts = Vec::with_capacity(spans.len());
+    for _ in spans {
+        let mut part = Mixture::new(m.dim(), m.channels())?;
+        part.set_out_dim(m.out_dim())?;
+        parts.push(part);
     }
-    Ok(out)
+    let mut mean = vec![0.0; m.dim()];
+    for lobe in m.lobes() {
+        mean.copy_from_slice(lobe.mean);
+        mean[axis] = mean[axis].rem_euclid(1.0);
+        parts[span_of(spans, mean[axis])].push(lobe.weight, &mean, lobe.cov)?;
+    }
+    Ok(parts)
 }
 
-/// Evaluates `g` at `z` with the periodic copies (for references and error figures).
-pub fn eval_periodic(g: &Mixture, z: f64) -> Result<f64> {
-    let mut total = 0.0;
-    for shift in [-1.0, 0.0, 1.0] {
-        total += g.eval(&[z + shift])?[0];
+/// Boundary values split by span, the one way `g` is read everywhere (the solve, the inverse
+/// solve, Walk on Spheres, references and error figures): at `z` in span `c`, the lobes of span
+/// `c` (by their mean, see [`split_by_span`]) with, on a closed span, their copies at `z ± p_c`.
+/// No lobe acts on another span.
+#[derive(Debug, Clone)]
+pub struct SpanValues {
+    spans: Vec<ZSpan>,
+    parts: Vec<Mixture>,
+}
+
+impl SpanValues {
+    /// Splits the 1D mixture `g` over `spans` (a domain's [`Domain::z_spans`](crate::Domain::z_spans)).
+    pub fn new(g: &Mixture, spans: &[ZSpan]) -> Result<Self> {
+        if g.dim() != 1 || g.channels() != 1 {
+            return Err(GiloError::Dimension("boundary values must be a 1-channel 1D mixture".into()));
+        }
+        Ok(Self { spans: spans.to_vec(), parts: split_by_span(g, spans, 0)? })
     }
-    Ok(total)
+
+    /// `g(z)`: the lobes of `z`'s span and their copies (type docs).
+    pub fn eval(&self, z: f64) -> f64 {
+        let c = span_of(&self.spans, z);
+        let z = z.rem_euclid(1.0);
+        let mut total = 0.0;
+        for sh in self.spans[c].shifts() {
+            for lobe in self.parts[c].lobes() {
+                let var = lobe.cov[0];
+                total += lobe.weight[0] * (-(z - lobe.mean[0] - sh).powi(2) / (2.0 * var)).exp()
+                    / (std::f64::consts::TAU * var).sqrt();
+            }
+        }
+        total
+    }
+
+    /// The input of span `c` for the kernel lobes `kernel` of that span (an `(x | z)` kernel,
+    /// z last): its lobes and, on a closed span, the copies at `z ± p_c` that meet some lobe of
+    /// `kernel` within [`Z_OVERLAP_CUTOFF`] (the reach is the kernel's too: a kernel lobe broad
+    /// in z meets a far copy of a narrow input lobe).
+    pub fn input_for(&self, c: usize, kernel: &Mixture) -> Result<Mixture> {
+        let z = kernel.dim().checked_sub(1).ok_or_else(|| GiloError::Dimension("the kernel has no z".into()))?;
+        let last = kernel.dim() * kernel.dim() - 1;
+        let part = &self.parts[c];
+        let mut out = part.clone();
+        let shifts = self.spans[c].shifts();
+        for lobe in part.lobes() {
+            for &sh in &shifts[1..] {
+                let m = lobe.mean[0] + sh;
+                let meets =
+                    kernel.lobes().any(|k| (m - k.mean[z]).powi(2) <= Z_OVERLAP_CUTOFF * (k.cov[last] + lobe.cov[0]));
+                if meets {
+                    out.push(lobe.weight, &[m], lobe.cov)?;
+                }
+            }
+        }
+        Ok(out)
+    }
+
+    /// The spans.
+    pub fn spans(&self) -> &[ZSpan] {
+        &self.spans
+    }
 }
 
 /// A 1-channel 1D mixture from `(weight, mean, standard deviation)` triples.

@@ -10,8 +10,10 @@
 //! # Boundary parameter
 //! `z ∈ [0, 1)` is the arc length over all curves in file order (the closing segment of a closed
 //! curve included), divided by the total length `L`: curve `c` covers
-//! `[S_c/L, (S_c + L_c)/L)` with `S_c = Σ_{c' < c} L_{c'}`. On a single closed curve `z` is
-//! periodic: `z → 1` approaches the point at `z = 0`.
+//! `[S_c/L, (S_c + L_c)/L)` with `S_c = Σ_{c' < c} L_{c'}`, its [`ZSpan`] ([`Domain::z_spans`]).
+//! On a closed curve `z` is periodic within its span, with period `L_c/L`: `z → hi` approaches
+//! the point at `z = lo` (on a single closed curve, `z → 1` approaches `z = 0`). Nothing joins
+//! two spans: boundary values, kernels and solves treat each span on its own.
 //!
 //! # JSON format
 //! ```json
@@ -28,6 +30,8 @@ use gilo_core::{GiloError, Result};
 use gilo_raster::image::Image;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
+
+pub use gilo_fit::slice::{ZSpan, span_of};
 
 /// One polyline of a domain boundary.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -173,9 +177,19 @@ impl Domain {
         (self.bbox[2] - self.bbox[0]).hypot(self.bbox[3] - self.bbox[1])
     }
 
-    /// Whether `z` is periodic over the whole boundary: exactly one curve, and it is closed.
-    pub fn is_periodic(&self) -> bool {
-        self.curves.len() == 1 && self.curves[0].closed
+    /// The span of `z` of each curve, in file order: `[S_c/L, (S_c + L_c)/L)`, closed as the
+    /// curve is (the last ends at exactly 1).
+    pub fn z_spans(&self) -> Vec<ZSpan> {
+        let mut spans = Vec::with_capacity(self.curves.len());
+        let mut s = 0.0;
+        for (c, curve) in self.curves.iter().enumerate() {
+            let len: f64 = self.segs.iter().filter(|seg| seg.curve as usize == c).map(|seg| seg.len).sum();
+            let lo = s / self.total_length;
+            s += len;
+            let hi = if c + 1 == self.curves.len() { 1.0 } else { s / self.total_length };
+            spans.push(ZSpan { lo, hi, closed: curve.closed });
+        }
+        spans
     }
 
     /// The boundary point at parameter `z` (taken modulo 1): arc length `s = (z mod 1)·L`.

@@ -11,12 +11,14 @@
 //! ∂T = gw' w v N ½(a² − 1/T) − (gμ'·Σxy) δ/T² + Σxyᵀ G' Σxy / T²   (∂s = ∂T)
 //! ```
 //!
-//! Input lobes are parameterised by (v, m, ρ = ln √s); on closed boundaries each acts with copies
-//! at z ± 1. A pair whose z overlap `δa` exceeds [`Z_OVERLAP_CUTOFF`] is skipped: its output
+//! Input lobes are parameterised by (v, m, ρ = ln √s); each meets only the kernel lobes of its
+//! span (the curve its mean, modulo 1, lies on; see [`SpanValues`](crate::boundary::SpanValues)),
+//! with copies at z ± p_c on a closed span of length p_c. A pair whose z overlap `δa` exceeds [`Z_OVERLAP_CUTOFF`] is skipped: its output
 //! weight and every gradient term carry the factor `N`, below `e⁻¹⁸` of its peak there.
 
-use crate::boundary::Z_OVERLAP_CUTOFF;
+use crate::boundary::{Z_OVERLAP_CUTOFF, split_by_span};
 use crate::domain::Domain;
+use crate::domain::{ZSpan, span_of};
 use crate::solve::solve_options;
 use gilo_core::{GiloError, Mixture, Result, linalg};
 use gilo_fit::adam::{Adam, AdamConfig, ParamGroup, Schedule};
@@ -57,6 +59,7 @@ fn to_mixture(p: &[f64], k: usize) -> Result<Mixture> {
 /// One kernel-lobe × input-lobe pair of the forward solve, kept for the backward pass.
 #[derive(Debug, Clone, Copy)]
 struct Pair {
+    span: usize,
     kernel: usize,
     input: usize,
     t: f64,
@@ -71,7 +74,9 @@ pub struct InverseProblem<'a> {
     kernel: &'a Mixture,
     target: &'a Image,
     k: usize,
-    shifts: &'static [f64],
+    spans: Vec<ZSpan>,
+    /// The kernel's lobes by span ([`split_by_span`]).
+    parts: Vec<Mixture>,
     options: gilo_raster::render::RenderOptions,
     mask: Vec<u8>,
 }
@@ -87,18 +92,19 @@ impl<'a> InverseProblem<'a> {
         if target.channels != 1 {
             return Err(GiloError::Dimension("the target must have one channel".into()));
         }
-        let shifts: &'static [f64] = if domain.is_periodic() { &[0.0, -1.0, 1.0] } else { &[0.0] };
-        let lobes = k * shifts.len() * kernel.len();
+        let spans = domain.z_spans();
+        let parts = split_by_span(kernel, &spans, 2)?;
+        let lobes = k * 3 * kernel.len();
         let options = solve_options(domain, target.width, target.height, lobes, backend)?;
         let grid = domain.grid(target.width, target.height)?;
         let mask = domain.interior(&grid).into_iter().map(u8::from).collect();
-        Ok(Self { kernel, target, k, shifts, options, mask })
+        Ok(Self { kernel, target, k, spans, parts, options, mask })
     }
 
     /// The output mixture of parameters `p = [v | m | ρ]`, pair by pair (z-culled), with the
     /// render options sized for it and the record of each output lobe's pair.
     fn forward(&self, p: &[f64]) -> Result<(Mixture, Vec<Pair>, gilo_raster::render::RenderOptions)> {
-        let (kernel, k, shifts) = (self.kernel, self.k, self.shifts);
+        let k = self.k;
         if p.len() != 3 * k {
             return Err(GiloError::Dimension(format!("{} parameters for {k} lobes", p.len())));
         }
@@ -106,9 +112,10 @@ impl<'a> InverseProblem<'a> {
         let mut pairs = Vec::new();
         for j in 0..k {
             let (v, s) = (p[j], (2.0 * p[2 * k + j]).exp());
-            for &sh in shifts {
-                let m = p[k + j] + sh;
-                for (i, l) in kernel.lobes().enumerate() {
+            let span = span_of(&self.spans, p[k + j]);
+            for sh in self.spans[span].shifts() {
+                let m = p[k + j].rem_euclid(1.0) + sh;
+                for (i, l) in self.parts[span].lobes().enumerate() {
                     let c = l.cov;
                     let (sxy, syy) = ([c[2], c[5]], c[8]);
                     let t = syy + s;
@@ -122,7 +129,7 @@ impl<'a> InverseProblem<'a> {
                     let cxy = c[1] - sxy[0] * sxy[1] / t;
                     let cov = [c[0] - sxy[0] * sxy[0] / t, cxy, cxy, c[4] - sxy[1] * sxy[1] / t];
                     out.push(&[l.weight[0] * v * n], &mean, &cov)?;
-                    pairs.push(Pair { kernel: i, input: j, t, delta, a, n });
+                    pairs.push(Pair { span, kernel: i, input: j, t, delta, a, n });
                 }
             }
         }
@@ -143,7 +150,7 @@ impl<'a> InverseProblem<'a> {
     /// The forward solve for parameters `p = [v | m | ρ]`, its loss against the target (mean
     /// squared error over the interior) and the gradient with respect to `p`.
     pub fn loss_and_grad(&self, p: &[f64]) -> Result<(f64, Vec<f64>)> {
-        let (kernel, target, k) = (self.kernel, self.target, self.k);
+        let (target, k) = (self.target, self.k);
         let (out, pairs, options) = self.forward(p)?;
         let opts = &options;
         let img = render_mixture(&out, opts)?;
@@ -152,8 +159,8 @@ impl<'a> InverseProblem<'a> {
         let dimg = Image::from_data(target.width, target.height, 1, l.grad)?;
         let lg = render_backward(&out, opts, &dimg)?;
         let mut grad = vec![0.0; 3 * k];
-        for (o, &Pair { kernel: i, input: j, t, delta, a, n }) in pairs.iter().enumerate() {
-            let kl = kernel.lobe(i);
+        for (o, &Pair { span, kernel: i, input: j, t, delta, a, n }) in pairs.iter().enumerate() {
+            let kl = self.parts[span].lobe(i);
             let (w, c) = (kl.weight[0], kl.cov);
             let sxy = [c[2], c[5]];
             let (v, s) = (p[j], (2.0 * p[2 * k + j]).exp());

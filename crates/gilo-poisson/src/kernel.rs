@@ -14,13 +14,16 @@ use std::sync::atomic::AtomicBool;
 
 /// The reference volume as a slicer: slice b at `z = (b + ½)/B`, masked to the interior, over
 /// the domain's bounding box, with the filter of the reference's footprint (point values at
-/// pixel centres, or pixel averages), and periodic in z on closed boundaries (so that the
-/// solve's periodic wrap of `g` meets a kernel fitted to the same extension).
+/// pixel centres, or pixel averages), split in z by the boundary's spans (a slice in curve c's
+/// span sees only the lobes of that span, and their images at `z ± p_c` on a closed curve, as
+/// the solve pairs them with `g`). Slices are taken at the bin centres, unfiltered in z: the z
+/// filters tried (blurring by `Δz²/12` or `Δz²/2π`) helped one domain and hurt another
+/// (docs/ARCHITECTURE.md).
 pub fn kernel_slicer(reference: &ReferenceVolume) -> Result<VolumeSlicer> {
     let masks = vec![reference.mask.clone(); reference.slices.len()];
     Ok(VolumeSlicer::new(reference.slices.clone(), Some(masks))?
         .with_domain(reference.bbox)?
-        .with_periodic_z(reference.periodic)
+        .with_z_spans(reference.z_spans.clone())?
         .with_filter(reference.options.footprint))
 }
 
@@ -108,7 +111,7 @@ pub fn fit_kernel(
 }
 
 /// The kernel of a finished (or interrupted and resumed) fit over [`kernel_slicer`]: out_dim 2,
-/// the fit's provenance, the domain and periodicity in its metadata, and its errors against the
+/// the fit's provenance, the domain and its z spans in its metadata, and its errors against the
 /// reference slices.
 pub fn finish_kernel(
     fitter: &Fitter,
@@ -127,7 +130,7 @@ pub fn finish_kernel(
                "footprint": reference.options.footprint}}),
     );
     kernel.meta.insert("domain".into(), json!(domain.to_json()));
-    kernel.meta.insert("periodic".into(), json!(reference.periodic));
+    kernel.meta.insert("z_spans".into(), json!(reference.z_spans));
     Ok((kernel, eval))
 }
 

@@ -4,8 +4,11 @@
 //! One safetensors file with two little-endian f32 tensors, `density` of shape `[B, H, W]`
 //! (`P_b` at pixel `(i, j)` is `density[b][j][i]`) and `mask` of shape `[H, W]` (1 inside, 0
 //! outside), and `__metadata__` holding `format = "gilo-poisson-reference"`, `version = "1"` and
-//! `meta`, the JSON of [`ReferenceMeta`]. Writes are atomic (temporary file, then rename).
+//! `meta`, the JSON of [`ReferenceMeta`]. Writes are atomic (temporary file, then rename). The
+//! meta's `z_spans` (one per boundary curve) replaces the `periodic` flag of older files, which
+//! still read: `periodic: true` is one closed span over `[0, 1)`, `false` one open span.
 
+use crate::domain::ZSpan;
 use crate::grid::PixelGrid;
 use crate::wos::{WosOptions, WosStats};
 use gilo_core::{GiloError, Result};
@@ -35,8 +38,8 @@ pub struct ReferenceVolume {
     pub mask: Vec<f32>,
     /// Walks per interior pixel N.
     pub walks: u32,
-    /// Whether `z` is periodic (the domain is a single closed curve).
-    pub periodic: bool,
+    /// The span of `z` of each boundary curve ([`Domain::z_spans`](crate::Domain::z_spans)).
+    pub z_spans: Vec<ZSpan>,
     /// Seed of the run.
     pub seed: u64,
     /// Walk parameters of the run.
@@ -59,8 +62,12 @@ pub struct ReferenceMeta {
     pub bbox: [f64; 4],
     /// Walks per pixel.
     pub walks: u32,
-    /// Periodic `z`.
-    pub periodic: bool,
+    /// The spans of `z`, one per boundary curve.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub z_spans: Option<Vec<ZSpan>>,
+    /// Periodic `z` (files written before `z_spans`; see the [module docs](self)).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub periodic: Option<bool>,
     /// Seed.
     pub seed: u64,
     /// Walk parameters.
@@ -117,7 +124,8 @@ impl ReferenceVolume {
         (var / energy.max(f64::MIN_POSITIVE)).sqrt()
     }
 
-    /// The reference solution `u(x) = Σ_b P_b(x) g(z_b) Δz` (midpoint rule in `z`), 0 outside.
+    /// The reference solution `u(x) = Σ_b P_b(x) g(z_b) Δz` (midpoint rule in `z`), 0 outside;
+    /// `g` is read as everywhere else, e.g. [`SpanValues::eval`](crate::boundary::SpanValues::eval).
     pub fn integrate(&self, g: &dyn Fn(f64) -> f64) -> Image {
         let gz: Vec<f64> = (0..self.z_bins).map(|b| g(self.z_of(b)) * self.dz()).collect();
         let data = (0..self.mask.len())
@@ -139,7 +147,8 @@ impl ReferenceVolume {
             z_bins: self.z_bins,
             bbox: self.bbox,
             walks: self.walks,
-            periodic: self.periodic,
+            z_spans: Some(self.z_spans.clone()),
+            periodic: None,
             seed: self.seed,
             options: self.options,
             stats: self.stats,
@@ -188,6 +197,14 @@ impl ReferenceVolume {
         if meta.z_bins == 0 || meta.walks == 0 {
             return Err(bad("z_bins and walks must be at least 1".into()));
         }
+        let z_spans = match (&meta.z_spans, meta.periodic) {
+            (Some(spans), _) => spans.clone(),
+            (None, Some(closed)) => vec![ZSpan { lo: 0.0, hi: 1.0, closed }],
+            (None, None) => return Err(bad("meta has neither z_spans nor periodic".into())),
+        };
+        if !gilo_fit::slice::spans_cover_unit(&z_spans) {
+            return Err(bad(format!("z_spans must tile [0, 1) in order, got {z_spans:?}")));
+        }
         let tensors = SafeTensors::deserialize(bytes).map_err(|e| bad(format!("invalid safetensors: {e}")))?;
         let (w, h, b) = (meta.width as usize, meta.height as usize, meta.z_bins);
         let read = |name: &str, shape: Vec<usize>| -> Result<Vec<f32>> {
@@ -215,7 +232,7 @@ impl ReferenceVolume {
             slices,
             mask,
             walks: meta.walks,
-            periodic: meta.periodic,
+            z_spans,
             seed: meta.seed,
             options: meta.options,
             stats: meta.stats,

@@ -303,7 +303,7 @@ pub fn harmonic_measure_with(
         slices,
         mask,
         walks: walks_per_pixel,
-        periodic: domain.is_periodic(),
+        z_spans: domain.z_spans(),
         seed,
         options: *opts,
         stats,

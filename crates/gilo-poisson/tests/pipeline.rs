@@ -4,7 +4,8 @@
 
 use gilo_core::{CullPolicy, Mixture};
 use gilo_fit::fit::Budget;
-use gilo_poisson::boundary::{eval_periodic, held_out_cases, lobes_1d};
+use gilo_poisson::boundary::{SpanValues, held_out_cases, lobes_1d};
+use gilo_poisson::domain::ZSpan;
 use gilo_poisson::kernel::{fit_config, fit_kernel, kernel_domain};
 use gilo_poisson::solve::solve;
 use gilo_poisson::{Domain, WosOptions, disk, wos};
@@ -17,7 +18,8 @@ const N: u32 = 64;
 
 /// Relative L2 of `u` against the closed form over pixels with r ≤ 0.95.
 fn disk_error(u: &Image, g: &Mixture) -> f64 {
-    let f = |z: f64| eval_periodic(g, z).unwrap();
+    let values = SpanValues::new(g, &[ZSpan::WHOLE_CLOSED]).unwrap();
+    let f = |z: f64| values.eval(z);
     let exact = disk::closed_form_image(&f, N, N).unwrap();
     disk::rel_l2_within(u, &exact, 0.95).unwrap()
 }
@@ -51,7 +53,8 @@ fn disk_pipeline_against_the_closed_form() {
     }
     // The Monte Carlo baseline agrees with the closed form to within its noise.
     let g = &cases[0].1;
-    let f = |z: f64| eval_periodic(g, z).unwrap();
+    let values = SpanValues::new(g, &domain.z_spans()).unwrap();
+    let f = |z: f64| values.eval(z);
     let mc = wos::solve(&domain, &f, N, N, 64, 2).unwrap();
     let mc_err = disk_error(&mc.image, g);
     println!("WoS 64 walks/pixel: rel L2 {mc_err:.4} in {:.3} s", mc.stats.seconds);
@@ -60,7 +63,6 @@ fn disk_pipeline_against_the_closed_form() {
 
 #[test]
 fn periodic_wrap_makes_a_lobe_at_z_0_act_near_z_1() {
-    use gilo_poisson::boundary::wrap_periodic;
     // A kernel of lobes narrow in z (σz = 0.02) at z = 0.05, 0.5, 0.95, optionally with one broad
     // in z (σz = 0.3) at 0.9.
     let kernel = |broad: bool| {
@@ -71,16 +73,17 @@ fn periodic_wrap_makes_a_lobe_at_z_0_act_near_z_1() {
         }
         k
     };
-    let g = lobes_1d(&[(1.0, 0.01, 0.03)]).unwrap();
-    let wrapped = wrap_periodic(&g, &kernel(false)).unwrap();
+    let whole = [ZSpan::WHOLE_CLOSED];
+    let g = SpanValues::new(&lobes_1d(&[(1.0, 0.01, 0.03)]).unwrap(), &whole).unwrap();
+    let wrapped = g.input_for(0, &kernel(false)).unwrap();
     assert_eq!(wrapped.len(), 2);
     assert!((wrapped.lobe(1).mean[0] - 1.01).abs() < 1e-12);
-    assert!((eval_periodic(&g, 0.99).unwrap() - eval_periodic(&g, -0.01).unwrap()).abs() < 1e-12);
+    assert!((g.eval(0.99) - g.eval(-0.01)).abs() < 1e-12);
     // A narrow lobe mid-way needs no copy against narrow kernel lobes, but both against a lobe
     // broad in z, however narrow the input is.
-    let mid = lobes_1d(&[(1.0, 0.5, 0.01)]).unwrap();
-    assert_eq!(wrap_periodic(&mid, &kernel(false)).unwrap().len(), 1);
-    assert_eq!(wrap_periodic(&mid, &kernel(true)).unwrap().len(), 3);
+    let mid = SpanValues::new(&lobes_1d(&[(1.0, 0.5, 0.01)]).unwrap(), &whole).unwrap();
+    assert_eq!(mid.input_for(0, &kernel(false)).unwrap().len(), 1);
+    assert_eq!(mid.input_for(0, &kernel(true)).unwrap().len(), 3);
 }
 
 #[test]
@@ -91,15 +94,16 @@ fn boundary_samples_fit_and_bad_csv_is_rejected() {
             (z, (std::f64::consts::TAU * z).cos())
         })
         .collect();
-    let g = gilo_poisson::boundary::fit_samples(&samples, 32).unwrap();
+    let whole = [ZSpan::WHOLE_CLOSED];
+    let g = SpanValues::new(&gilo_poisson::boundary::fit_samples(&samples, &whole, 32).unwrap(), &whole).unwrap();
     for &(z, v) in samples.iter().step_by(17) {
-        assert!((eval_periodic(&g, z).unwrap() - v).abs() < 2e-3, "z={z}");
+        assert!((g.eval(z) - v).abs() < 2e-3, "z={z}");
     }
     let dir = std::env::temp_dir().join(format!("gilo-bc-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let bad = dir.join("g.csv");
     std::fs::write(&bad, "z,value\n0.1,abc\n").unwrap();
-    let err = gilo_poisson::boundary::read_boundary(&bad).unwrap_err().to_string();
+    let err = gilo_poisson::boundary::read_boundary(&bad, &whole).unwrap_err().to_string();
     assert!(err.contains("g.csv") && err.contains("line 2"), "{err}");
     let _ = std::fs::remove_dir_all(&dir);
 }

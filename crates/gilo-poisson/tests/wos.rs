@@ -99,7 +99,7 @@ fn harmonic_measure_integrates_to_the_closed_form_and_to_one() {
     let opts = WosOptions { epsilon: EPS, ..WosOptions::for_domain(&disk) };
     let r = wos::harmonic_measure_with(&disk, w, h, bins, n, 5, &opts).unwrap();
     assert_eq!((r.slices.len(), r.z_bins, r.walks), (bins, bins, n));
-    assert!(r.periodic);
+    assert_eq!(r.z_spans, [gilo_poisson::domain::ZSpan::WHOLE_CLOSED]);
     let u = r.integrate(&g);
     let grid = r.grid();
     let mut worst = 0.0f64;
@@ -168,13 +168,29 @@ fn reference_files_round_trip() {
     let occ = Domain::builtin("occluder").unwrap();
     let opts = WosOptions::for_domain(&occ).with_footprint(Filter::Pixel);
     let r = wos::harmonic_measure_with(&occ, 9, 7, 8, 20, 3, &opts).unwrap();
-    assert!(!r.periodic);
+    assert_eq!(r.z_spans, occ.z_spans());
+    assert_eq!(r.z_spans.len(), 2);
+    assert!(r.z_spans.iter().all(|s| s.closed));
     let dir = std::env::temp_dir().join(format!("gilo-poisson-ref-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let path = dir.join("ref.safetensors");
     r.save(&path).unwrap();
     let back = ReferenceVolume::load(&path).unwrap();
     assert_eq!((&back, back.options.footprint), (&r, Filter::Pixel));
+    // A file from before z spans, with `periodic` in its meta, reads as one span over [0, 1).
+    let bytes = std::fs::read(&path).unwrap();
+    let n = u64::from_le_bytes(bytes[..8].try_into().unwrap()) as usize;
+    let header = std::str::from_utf8(&bytes[8..8 + n]).unwrap();
+    let (start, end) = (header.find("\\\"z_spans\\\"").unwrap(), header.find("],\\\"seed").unwrap());
+    for (flag, closed) in [("true", true), ("false", false)] {
+        let old = format!("{}\\\"periodic\\\":{flag}{}", &header[..start], &header[end + 1..]);
+        let mut file = (old.len() as u64).to_le_bytes().to_vec();
+        file.extend_from_slice(old.as_bytes());
+        file.extend_from_slice(&bytes[8 + n..]);
+        std::fs::write(&path, file).unwrap();
+        let back = ReferenceVolume::load(&path).unwrap();
+        assert_eq!(back.z_spans, [gilo_poisson::domain::ZSpan { lo: 0.0, hi: 1.0, closed }]);
+    }
     std::fs::write(&path, b"not a file").unwrap();
     let msg = ReferenceVolume::load(&path).unwrap_err().to_string();
     assert!(msg.contains("ref.safetensors"), "{msg}");

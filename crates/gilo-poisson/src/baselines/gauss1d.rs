@@ -54,13 +54,14 @@ pub fn normal_cdf(x: f64) -> f64 {
 }
 
 impl Gaussians1d {
-    /// Fits `k ≥ 1` lobes per vertex of an `nx × ny` grid; periodic in `z` when the reference is.
+    /// Fits `k ≥ 1` lobes per vertex of an `nx × ny` grid; periodic in `z` when the reference's
+    /// boundary is a single closed curve (one closed span over `[0, 1)`).
     pub fn build(reference: &ReferenceVolume, nx: usize, ny: usize, k: usize) -> Result<Self> {
         if k == 0 {
             return Err(GiloError::InvalidArgument("1D Gaussians need K ≥ 1".into()));
         }
         let (field, columns) = VertexField::sample(reference, nx, ny)?;
-        let periodic = reference.periodic;
+        let periodic = reference.z_spans == [crate::domain::ZSpan::WHOLE_CLOSED];
         let lobes = columns.into_par_iter().map(|col| fit_column(&col, k, periodic)).collect();
         Ok(Self { field, k, periodic, lobes })
     }
