@@ -5,7 +5,7 @@ use std::path::Path;
 use std::process::{Command, Output};
 
 mod common;
-use common::{dir, gilo, json};
+use common::{assert_rejected, dir, gilo, json};
 
 fn write(d: &Path, name: &str, text: &str) -> String {
     let p = d.join(name);
@@ -77,20 +77,7 @@ fn bad_input_exits_2_naming_the_file_and_writes_nothing() {
         (vec!["mix", "info", &g, "--bogus"], "--bogus"),
         (vec!["mix", "apply", &k, &g, "-o", &out_txt], "out.txt"),
     ];
-    for (args, needle) in cases {
-        let o = gilo(&args);
-        let err = String::from_utf8_lossy(&o.stderr);
-        assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
-        assert!(err.contains(needle), "{args:?}: stderr lacks {needle:?}: {err}");
-        assert!(!err.contains("panicked"), "{args:?}: {err}");
-        assert!(!Path::new(&out).exists(), "{args:?} left an output file");
-    }
-    let leftovers: Vec<_> = std::fs::read_dir(&d)
-        .unwrap()
-        .filter_map(|e| e.ok())
-        .filter(|e| e.file_name().to_string_lossy().contains(".tmp-"))
-        .collect();
-    assert!(leftovers.is_empty(), "temporary files left behind");
+    assert_rejected(&cases, Path::new(&out), &d);
 }
 
 #[test]

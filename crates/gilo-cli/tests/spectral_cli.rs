@@ -4,7 +4,7 @@
 use std::path::Path;
 
 mod common;
-use common::{dir, gilo, json};
+use common::{assert_rejected, dir, gilo, json};
 
 const DATA: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../gilo-spectral/data");
 
@@ -93,18 +93,5 @@ fn bad_spectral_input_exits_2_naming_the_file_and_writes_nothing() {
         (vec!["spectral", "colour", "--material", &empty, "--illuminant", &out_of_range], "wide.csv"),
         (vec!["spectral", "colour", "--material", &empty, "--illuminant", "D65", "--method", "sideways"], "sideways"),
     ];
-    for (args, needle) in cases {
-        let o = gilo(&args);
-        let err = String::from_utf8_lossy(&o.stderr);
-        assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
-        assert!(err.contains(needle), "{args:?}: stderr lacks {needle:?}: {err}");
-        assert!(!err.contains("panicked"), "{args:?}: {err}");
-        assert!(!Path::new(&out).exists(), "{args:?} left an output file");
-    }
-    let leftovers = std::fs::read_dir(&d)
-        .unwrap()
-        .filter_map(|e| e.ok())
-        .filter(|e| e.file_name().to_string_lossy().contains(".tmp"))
-        .count();
-    assert_eq!(leftovers, 0, "temporary files left behind");
+    assert_rejected(&cases, Path::new(&out), &d);
 }

@@ -1,9 +1,13 @@
 //! gilo-scene: what the mesh pipelines (PRT, spectral path tracing) share below them:
 //! triangle meshes from OBJ, zstd-compressed OBJ and glTF/GLB ([`mesh`]), and closest-hit and
-//! occlusion ray queries over an obvhs BVH with a watertight triangle test ([`rays`]).
+//! occlusion ray queries over an obvhs BVH with a watertight triangle test ([`rays`]), the
+//! equal-area octahedral and equirectangular direction conventions ([`directions`]), and seeded
+//! direction sampling ([`sampling`]).
 
+pub mod directions;
 pub mod mesh;
 pub mod rays;
+pub mod sampling;
 
 pub use mesh::Mesh;
 pub use rays::{Hit, PreparedRay, RayScene};
