@@ -7,7 +7,7 @@ use gilo_core::hybrid::HybridOperator;
 use gilo_core::io::{read_hybrid, read_mixture, write_hybrid, write_mixture};
 use gilo_core::{GiloError, Mixture};
 use gilo_fit::curve::CurveBudget;
-use gilo_spectral::bias::{BiasRow, Illuminant, bias_rows, markdown};
+use gilo_spectral::bias::{BIAS_ILLUMINANTS, BiasRow, Illuminant, bias_rows, markdown};
 use gilo_spectral::bispectral::Bispectral;
 use gilo_spectral::colour::{EMBEDDED_ILLUMINANTS, cmf_table, embedded_illuminant};
 use gilo_spectral::material_fit::{MaterialFitOptions, fit_material};
@@ -266,16 +266,8 @@ fn bias_table(a: BiasTableArgs) -> Result<(), GiloError> {
     };
     let cmf_t = cmf_table();
     let (cmf, _) = fit_cmf(&cmf_t, DEFAULT_CMF_LOBES)?;
-    let names = ["D65", "A", "FL11", "LED_B3"];
-    let tables: Vec<Table> = names.iter().map(|n| embedded_illuminant(n).expect("embedded")).collect();
-    let mixtures: Vec<Mixture> =
-        tables.iter().map(|t| fit_columns(t, &[0], ILLUMINANT_BUDGET).map(|(m, _)| m)).collect::<Result<_, _>>()?;
-    let illuminants: Vec<Illuminant> = names
-        .iter()
-        .zip(&tables)
-        .zip(&mixtures)
-        .map(|((n, t), m)| Illuminant { name: n, table: t, mixture: m })
-        .collect();
+    let illuminants: Vec<Illuminant> =
+        BIAS_ILLUMINANTS.iter().map(|n| Illuminant::embedded(n)).collect::<Result<_, _>>()?;
     let options = MaterialFitOptions::for_floats(a.max_floats)?;
     let mut rows: Vec<BiasRow> = Vec::new();
     for m in &materials {

@@ -3,12 +3,14 @@
 //! matrix, per illuminant and bounce count.
 
 use crate::baseline::PiecewiseConstant;
+use crate::colour::embedded_illuminant;
 use crate::dense::{DenseOperator, Grid};
 use crate::measured::MeasuredOperator;
 use crate::reflected::{DenseSetup, Method, closed_form_colour};
+use crate::spectrum_fit::{ILLUMINANT_BUDGET, fit_columns};
 use crate::table::Table;
 use gilo_core::hybrid::HybridOperator;
-use gilo_core::{Mixture, Result};
+use gilo_core::{GiloError, Mixture, Result};
 use serde::Serialize;
 
 /// One row of the table.
@@ -32,14 +34,28 @@ pub struct BiasRow {
     pub baseline_floats: usize,
 }
 
-/// An illuminant for the table: its table (dense reference) and its fitted mixture.
-pub struct Illuminant<'a> {
+/// The illuminants of the table: D65, A, FL11 (narrow lines) and LED-B3.
+pub const BIAS_ILLUMINANTS: [&str; 4] = ["D65", "A", "FL11", "LED_B3"];
+
+/// An illuminant for the table: its table (for the dense reference) and its fitted mixture.
+#[derive(Debug, Clone)]
+pub struct Illuminant {
     /// Name.
-    pub name: &'a str,
+    pub name: String,
     /// Tabulated values (column 0).
-    pub table: &'a Table,
+    pub table: Table,
     /// The 1-d mixture fitted to it.
-    pub mixture: &'a Mixture,
+    pub mixture: Mixture,
+}
+
+impl Illuminant {
+    /// An embedded CIE illuminant ([`embedded_illuminant`]) fitted with [`ILLUMINANT_BUDGET`].
+    pub fn embedded(name: &str) -> Result<Self> {
+        let table = embedded_illuminant(name)
+            .ok_or_else(|| GiloError::InvalidArgument(format!("no embedded illuminant called {name}")))?;
+        let (mixture, _) = fit_columns(&table, &[0], ILLUMINANT_BUDGET)?;
+        Ok(Self { name: name.to_string(), table, mixture })
+    }
 }
 
 /// The rows for one material under every illuminant and bounce count.
@@ -48,7 +64,7 @@ pub fn bias_rows(
     fitted: &HybridOperator,
     cmf_table: &Table,
     cmf: &Mixture,
-    illuminants: &[Illuminant<'_>],
+    illuminants: &[Illuminant],
     bounces: &[usize],
 ) -> Result<Vec<BiasRow>> {
     let grid = Grid::default();
@@ -61,15 +77,15 @@ pub fn bias_rows(
     let mut rows = Vec::new();
     for ill in illuminants {
         let setup =
-            DenseSetup { grid: grid.clone(), cmf: cmf_dense.clone(), illuminant: grid.sample_table(ill.table, 0) };
+            DenseSetup { grid: grid.clone(), cmf: cmf_dense.clone(), illuminant: grid.sample_table(&ill.table, 0) };
         for &k in bounces {
             let truth = setup.colour(&reference, k)?;
             rows.push(BiasRow {
                 material: measured.name.clone(),
-                illuminant: ill.name.to_string(),
+                illuminant: ill.name.clone(),
                 bounces: k,
                 fitted: setup.colour(&fitted_dense, k)?.delta_e(&truth),
-                closed_form: closed_form_colour(fitted, ill.mixture, cmf, k, Method::Bwd)?.delta_e(&truth),
+                closed_form: closed_form_colour(fitted, &ill.mixture, cmf, k, Method::Bwd)?.delta_e(&truth),
                 piecewise_constant: setup.colour(&pc_dense, k)?.delta_e(&truth),
                 fitted_floats: floats,
                 baseline_floats: pc.float_count(),

@@ -6,18 +6,15 @@ use gilo_core::Mixture;
 use gilo_core::hybrid::HybridOperator;
 use gilo_fit::curve::CurveBudget;
 use gilo_spectral::baseline::PiecewiseConstant;
-use gilo_spectral::bias::{Illuminant, bias_rows};
+use gilo_spectral::bias::{BIAS_ILLUMINANTS, Illuminant, bias_rows};
 use gilo_spectral::bispectral::{Bispectral, parse_bfc};
 use gilo_spectral::colour::{cmf_table, embedded_illuminant};
 use gilo_spectral::dense::{DenseOperator, Grid};
 use gilo_spectral::material_fit::{DEFAULT_MAX_FLOATS, MaterialFitOptions, fit_material};
 use gilo_spectral::measured::MeasuredOperator;
 use gilo_spectral::reflected::{Colour, Method, closed_form_colour, reflected_spectrum};
-use gilo_spectral::spectrum_fit::{DEFAULT_CMF_LOBES, ILLUMINANT_BUDGET, fit_cmf, fit_columns};
-use gilo_spectral::table::Table;
+use gilo_spectral::spectrum_fit::{DEFAULT_CMF_LOBES, fit_cmf, fit_columns};
 use std::path::PathBuf;
-
-const ILLUMINANTS: [&str; 4] = ["D65", "A", "FL11", "LED_B3"];
 
 fn herpiora() -> Bispectral {
     parse_bfc("HERPIORA".into(), include_str!("../data/HERPIORA.BFC")).unwrap()
@@ -38,12 +35,6 @@ fn shared_materials() -> Vec<Bispectral> {
     paths.iter().map(|p| Bispectral::read(p).unwrap()).collect()
 }
 
-fn illuminant_fits() -> (Vec<Table>, Vec<Mixture>) {
-    let tables: Vec<Table> = ILLUMINANTS.iter().map(|n| embedded_illuminant(n).unwrap()).collect();
-    let mixtures = tables.iter().map(|t| fit_columns(t, &[0], ILLUMINANT_BUDGET).unwrap().0).collect();
-    (tables, mixtures)
-}
-
 #[test]
 fn default_fits_meet_one_jnd_at_150_floats_and_beat_piecewise_constant() {
     let mut materials = shared_materials();
@@ -52,13 +43,7 @@ fn default_fits_meet_one_jnd_at_150_floats_and_beat_piecewise_constant() {
     }
     let cmf_t = cmf_table();
     let (cmf, _) = fit_cmf(&cmf_t, DEFAULT_CMF_LOBES).unwrap();
-    let (tables, mixtures) = illuminant_fits();
-    let ills: Vec<Illuminant> = ILLUMINANTS
-        .iter()
-        .zip(&tables)
-        .zip(&mixtures)
-        .map(|((n, t), m)| Illuminant { name: n, table: t, mixture: m })
-        .collect();
+    let ills: Vec<Illuminant> = BIAS_ILLUMINANTS.iter().map(|n| Illuminant::embedded(n).unwrap()).collect();
     let mut rows = Vec::new();
     for m in &materials {
         let measured = MeasuredOperator::new(m);
