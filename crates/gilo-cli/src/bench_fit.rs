@@ -7,7 +7,7 @@ use gilo_core::GiloError;
 use gilo_fit::fit::FitConfig;
 use gilo_fit::quality::{box_downsample, compare_with_baseline};
 use gilo_fit::tone::Tone;
-use gilo_raster::image::Image;
+use gilo_image::Image;
 use serde_json::json;
 use std::path::PathBuf;
 

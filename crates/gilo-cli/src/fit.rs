@@ -8,7 +8,7 @@ use gilo_fit::fit::{Budget, Evaluation, FitConfig, Fitter, Outcome, checkpoint_p
 use gilo_fit::report::{self, svg_plot};
 use gilo_fit::slicer::{ImageSlicer, Slicer, VolumeSlicer};
 use gilo_fit::tone::Tone;
-use gilo_raster::image::Image;
+use gilo_image::Image;
 use gilo_raster::render::Backend;
 use indicatif::{ProgressBar, ProgressStyle};
 use serde_json::json;

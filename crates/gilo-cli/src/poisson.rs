@@ -5,12 +5,12 @@ use clap::{Args, Subcommand};
 use gilo_core::io::{read_mixture, write_mixture};
 use gilo_core::{CullPolicy, GiloError};
 use gilo_fit::fit::{FitConfig, checkpoint_path};
+use gilo_image::Filter;
 use gilo_poisson::boundary::{SpanValues, read_boundary};
 use gilo_poisson::kernel::{finish_kernel, fit_config, kernel_domain, kernel_slicer};
 use gilo_poisson::solve::solve;
 use gilo_poisson::wos::WosOptions;
 use gilo_poisson::{Domain, ReferenceVolume, wos};
-use gilo_raster::frame::Filter;
 use serde_json::json;
 use std::path::{Path, PathBuf};
 
@@ -168,7 +168,7 @@ pub struct WosArgs {
     output: PathBuf,
 }
 
-fn write_with_preview(image: &gilo_raster::image::Image, output: &Path) -> Result<(), GiloError> {
+fn write_with_preview(image: &gilo_image::Image, output: &Path) -> Result<(), GiloError> {
     image.write(output)?;
     if output.extension().is_some_and(|e| !e.eq_ignore_ascii_case("png")) {
         image.write(&output.with_extension("png"))?;
@@ -246,7 +246,7 @@ pub fn run(cmd: PoissonCommand) -> Result<(), GiloError> {
             gilo_core::io::Format::from_path(&a.output)?;
             let kernel = read_mixture(&a.kernel)?;
             let domain = kernel_domain(&kernel).map_err(|e| e.in_file(&a.kernel))?;
-            let target = gilo_raster::image::Image::read(&a.target)?;
+            let target = gilo_image::Image::read(&a.target)?;
             if target.channels != 1 || target.data.iter().any(|v| !v.is_finite()) {
                 return Err(GiloError::Format("the target must be a finite 1-channel image".into()).in_file(&a.target));
             }

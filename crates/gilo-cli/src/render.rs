@@ -4,8 +4,8 @@
 use crate::args::{load, load_json, parse_list};
 use clap::Args;
 use gilo_core::GiloError;
+use gilo_image::read_mask_png;
 use gilo_raster::cutoff::DEFAULT_TOLERANCE;
-use gilo_raster::image::read_mask_png;
 use gilo_raster::{PatchMask, RenderOptions, render_mixture_report};
 use std::path::{Path, PathBuf};
 

@@ -4,7 +4,7 @@
 
 use gilo_core::io::read_mixture;
 use gilo_core::{Mixture, synthetic::Rng};
-use gilo_raster::image::Image;
+use gilo_image::Image;
 use gilo_raster::render::{Backend, RenderOptions, render_mixture};
 use std::path::Path;
 use std::process::{Command, Stdio};

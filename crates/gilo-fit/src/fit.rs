@@ -19,7 +19,7 @@ use crate::tone::Tone;
 use gilo_core::io::AtomicFile;
 use gilo_core::synthetic::Rng;
 use gilo_core::{GiloError, Mixture, Result};
-use gilo_raster::image::Image;
+use gilo_image::Image;
 use gilo_raster::render::{Backend, RenderOptions, render_backward, render_mixture};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};

@@ -41,7 +41,7 @@ fn pixel_cdf(values: &[f32], channels: usize, tone: Tone) -> Vec<f64> {
 pub const PEAK_RATIO: f64 = 10.0;
 
 /// The brightest pixel of an image if it is an energy outlier (see [`PEAK_RATIO`]).
-fn energy_outlier(img: &gilo_raster::image::Image) -> Option<usize> {
+fn energy_outlier(img: &gilo_image::Image) -> Option<usize> {
     let c = img.channels;
     let lum: Vec<f64> = img.data.chunks_exact(c).map(|p| p.iter().map(|&v| v as f64).sum::<f64>() / c as f64).collect();
     let mean = lum.iter().sum::<f64>() / lum.len().max(1) as f64;
@@ -116,7 +116,7 @@ pub fn initial_mixture(slicer: &dyn Slicer, n: usize, tone: Tone, rng: &mut Rng)
 }
 
 /// Per-channel mean of the linear values in the `(2rx+1)×(2ry+1)` window around `(px, py)`.
-fn window_mean(img: &gilo_raster::image::Image, px: usize, py: usize, rx: usize, ry: usize) -> Vec<f64> {
+fn window_mean(img: &gilo_image::Image, px: usize, py: usize, rx: usize, ry: usize) -> Vec<f64> {
     let (w, h, c) = (img.width as usize, img.height as usize, img.channels);
     let mut acc = vec![0.0; c];
     let mut count = 0.0;

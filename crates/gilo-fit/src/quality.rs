@@ -7,7 +7,7 @@
 //!   aligned, clamped at the borders).
 
 use gilo_core::{GiloError, Result};
-use gilo_raster::image::Image;
+use gilo_image::Image;
 
 fn same_shape(a: &Image, b: &Image) -> Result<()> {
     if (a.width, a.height, a.channels) != (b.width, b.height, b.channels) {

@@ -7,8 +7,8 @@
 
 use crate::slice::{SliceSpec, ZSpan, span_of, spans_cover_unit};
 use gilo_core::{GiloError, Result};
-use gilo_raster::frame::Filter;
-use gilo_raster::image::Image;
+use gilo_image::Filter;
+use gilo_image::Image;
 
 /// One reference slice.
 #[derive(Debug, Clone)]

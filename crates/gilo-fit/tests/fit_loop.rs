@@ -7,8 +7,8 @@ use gilo_core::{Mixture, ops};
 use gilo_fit::fit::{Budget, FitConfig, Fitter, Outcome};
 use gilo_fit::slicer::{ImageSlicer, Slicer, VolumeSlicer};
 use gilo_fit::tone::Tone;
-use gilo_raster::frame::Filter;
-use gilo_raster::image::Image;
+use gilo_image::Filter;
+use gilo_image::Image;
 use gilo_raster::render::{Backend, RenderOptions, render_mixture};
 use std::sync::atomic::{AtomicBool, Ordering};
 

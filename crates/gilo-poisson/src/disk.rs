@@ -9,10 +9,10 @@
 //! kernel's peak near `r → 1` is absorbed by the change of variables, and adaptive
 //! Gauss–Legendre in `t` resolves what remains of `g`.
 
-use crate::grid::PixelGrid;
 use crate::quadrature;
 use gilo_core::Result;
-use gilo_raster::image::Image;
+use gilo_image::Frame;
+use gilo_image::Image;
 use rayon::prelude::*;
 use std::f64::consts::{PI, TAU};
 
@@ -41,11 +41,11 @@ pub fn closed_form_at(g: &dyn Fn(f64) -> f64, p: [f64; 2]) -> f64 {
     closed_form(g, p[0].hypot(p[1]), p[1].atan2(p[0]))
 }
 
-/// The closed form on the W×H grid over [`BBOX`] (the render convention of [`PixelGrid`]),
+/// The closed form on the W×H grid over [`BBOX`] (the render convention of [`Frame`]),
 /// W×H×1, 0 at pixel centres with `r ≥ 1` and wherever `g` gives a non-finite value.
 pub fn closed_form_image(g: &(dyn Fn(f64) -> f64 + Sync), width: u32, height: u32) -> Result<Image> {
-    let grid = PixelGrid::new(width, height, BBOX)?;
-    let data = (0..grid.len())
+    let grid = Frame::new(width, height, BBOX)?;
+    let data = (0..grid.pixels())
         .into_par_iter()
         .map(|p| {
             let c = grid.centre_of(p);
@@ -70,9 +70,9 @@ pub fn closed_form_image_tabulated(samples: &[f64], width: u32, height: u32) -> 
             "the tabulated boundary values must be finite and non-empty".into(),
         ));
     }
-    let grid = PixelGrid::new(width, height, BBOX)?;
+    let grid = Frame::new(width, height, BBOX)?;
     let n = samples.len() as f64;
-    let data = (0..grid.len())
+    let data = (0..grid.pixels())
         .into_par_iter()
         .map(|p| {
             let c = grid.centre_of(p);
@@ -96,9 +96,9 @@ pub fn rel_l2_within(u: &Image, exact: &Image, radius: f64) -> Result<f64> {
             u.width, u.height, u.channels, exact.width, exact.height, exact.channels
         )));
     }
-    let grid = PixelGrid::new(u.width, u.height, BBOX)?;
+    let grid = Frame::new(u.width, u.height, BBOX)?;
     let (mut num, mut den) = (0.0, 0.0);
-    for p in 0..grid.len() {
+    for p in 0..grid.pixels() {
         let c = grid.centre_of(p);
         if c[0].hypot(c[1]) <= radius {
             num += (f64::from(u.data[p]) - f64::from(exact.data[p])).powi(2);
@@ -133,8 +133,8 @@ mod tests {
         let samples: Vec<f64> = (0..8192).map(|k| g(k as f64 / 8192.0)).collect();
         let a = closed_form_image(&g, 24, 24).unwrap();
         let b = closed_form_image_tabulated(&samples, 24, 24).unwrap();
-        let grid = PixelGrid::new(24, 24, BBOX).unwrap();
-        for p in 0..grid.len() {
+        let grid = Frame::new(24, 24, BBOX).unwrap();
+        for p in 0..grid.pixels() {
             let c = grid.centre_of(p);
             if c[0].hypot(c[1]) <= 0.95 {
                 assert!((a.data[p] - b.data[p]).abs() < 1e-5, "pixel {p}: {} vs {}", a.data[p], b.data[p]);

@@ -25,9 +25,9 @@
 //! Unknown fields are errors. Errors name the file, the curve and the point.
 
 use crate::bvh::{Seg, SegmentBvh};
-use crate::grid::PixelGrid;
 use gilo_core::{GiloError, Result};
-use gilo_raster::image::Image;
+use gilo_image::Frame;
+use gilo_image::Image;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
@@ -283,15 +283,15 @@ impl Domain {
 
     /// Interior flags of the pixel centres of `grid` (flat index `j·W + i`), by scanlines with
     /// the same crossing rule as [`Domain::contains`].
-    pub fn interior(&self, grid: &PixelGrid) -> Vec<bool> {
-        let mut inside = vec![false; grid.len()];
+    pub fn interior(&self, grid: &Frame) -> Vec<bool> {
+        let mut inside = vec![false; grid.pixels()];
         let mut xs = Vec::new();
         for (j, row) in inside.chunks_mut(grid.width as usize).enumerate() {
-            let y = grid.centre(0, j as u32)[1];
+            let y = grid.pixel_centre(0, j as u32)[1];
             self.crossings(y, &mut xs);
             xs.sort_by(f64::total_cmp);
             for (i, v) in row.iter_mut().enumerate() {
-                let x = grid.centre(i as u32, j as u32)[0];
+                let x = grid.pixel_centre(i as u32, j as u32)[0];
                 let right = xs.len() - xs.partition_point(|&c| c <= x);
                 *v = right % 2 == 1;
             }
@@ -300,8 +300,8 @@ impl Domain {
     }
 
     /// The pixel grid `W×H` over this domain's bbox.
-    pub fn grid(&self, width: u32, height: u32) -> Result<PixelGrid> {
-        PixelGrid::new(width, height, self.bbox)
+    pub fn grid(&self, width: u32, height: u32) -> Result<Frame> {
+        Frame::new(width, height, self.bbox)
     }
 
     /// The interior mask as a W×H×1 image over the bbox: 1 inside, 0 outside.

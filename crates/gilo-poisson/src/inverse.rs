@@ -23,7 +23,7 @@ use crate::solve::solve_options;
 use gilo_core::{GiloError, Mixture, Result, linalg};
 use gilo_fit::adam::{Adam, AdamConfig, ParamGroup, Schedule};
 use gilo_fit::loss::{ImageShape, LossKind, Mask, loss};
-use gilo_raster::image::Image;
+use gilo_image::Image;
 use gilo_raster::render::{Backend, render_backward, render_mixture};
 
 /// Settings of the inverse solve.

@@ -7,7 +7,7 @@ use gilo_core::{Mixture, Result};
 use gilo_fit::fit::{Budget, Evaluation, FitConfig, Fitter};
 use gilo_fit::slicer::VolumeSlicer;
 use gilo_fit::tone::Tone;
-use gilo_raster::frame::Filter;
+use gilo_image::Filter;
 use gilo_raster::render::Backend;
 use serde_json::json;
 use std::sync::atomic::AtomicBool;

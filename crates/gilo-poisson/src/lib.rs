@@ -7,7 +7,6 @@
 //!
 //! * [`domain`]: polylines (closed or open), JSON files, built-ins, accelerated closest point,
 //!   even–odd interior test and interior masks.
-//! * [`grid`]: the pixel grid over a bounding box (the `gilo mix render` convention).
 //! * [`wos`]: Walk on Spheres (Muller 1956): the harmonic measure per pixel (the reference
 //!   [`reference::ReferenceVolume`]) and the Monte Carlo solver for a given `g`.
 //! * [`disk`]: the closed-form Poisson integral on the unit disk.
@@ -22,7 +21,6 @@ pub mod boundary;
 mod bvh;
 pub mod disk;
 pub mod domain;
-pub mod grid;
 pub mod inverse;
 pub mod kernel;
 mod quadrature;
@@ -32,6 +30,5 @@ pub mod solve;
 pub mod wos;
 
 pub use domain::{Curve, Domain};
-pub use grid::PixelGrid;
 pub use reference::ReferenceVolume;
 pub use wos::{WosOptions, WosStats};

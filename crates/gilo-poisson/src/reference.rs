@@ -9,10 +9,11 @@
 //! still read: `periodic: true` is one closed span over `[0, 1)`, `false` one open span.
 
 use crate::domain::ZSpan;
-use crate::grid::PixelGrid;
 use crate::wos::{WosOptions, WosStats};
+use gilo_core::io::write_atomically;
 use gilo_core::{GiloError, Result};
-use gilo_raster::image::{Image, atomic_write};
+use gilo_image::Frame;
+use gilo_image::Image;
 use safetensors::{Dtype, SafeTensors, tensor::TensorView};
 use serde::{Deserialize, Serialize};
 use std::collections::HashMap;
@@ -29,7 +30,7 @@ pub struct ReferenceVolume {
     pub height: u32,
     /// Number of `z` bins B; bin `b` covers `[b/B, (b+1)/B)`.
     pub z_bins: usize,
-    /// `(x0, y0, x1, y1)` of the pixel grid ([`PixelGrid`] convention).
+    /// `(x0, y0, x1, y1)` of the pixel grid ([`Frame`] convention).
     pub bbox: [f64; 4],
     /// B images W×H×1: slice `b` is the density `P_b(x) = n_b(x)/(N·Δz)` at the pixel centre
     /// or averaged over the pixel (by `options.footprint`), 0 outside.
@@ -88,8 +89,8 @@ impl ReferenceVolume {
     }
 
     /// The pixel grid.
-    pub fn grid(&self) -> PixelGrid {
-        PixelGrid { width: self.width, height: self.height, bbox: self.bbox }
+    pub fn grid(&self) -> Result<Frame> {
+        Frame::new(self.width, self.height, self.bbox)
     }
 
     /// The mask as a W×H×1 image.
@@ -172,7 +173,7 @@ impl ReferenceVolume {
             ("meta".to_string(), meta),
         ]);
         let bytes = safetensors::serialize(tensors, &Some(info)).map_err(bad)?;
-        atomic_write(path, |tmp| std::fs::write(tmp, &bytes).map_err(GiloError::from))
+        write_atomically(path, &bytes)
     }
 
     /// Reads a file written by [`ReferenceVolume::save`]; errors name the file.
@@ -193,7 +194,7 @@ impl ReferenceVolume {
         }
         let meta: ReferenceMeta = serde_json::from_str(info.get("meta").ok_or_else(|| bad("missing meta".into()))?)
             .map_err(|e| bad(format!("bad meta: {e}")))?;
-        PixelGrid::new(meta.width, meta.height, meta.bbox)?;
+        Frame::new(meta.width, meta.height, meta.bbox)?;
         if meta.z_bins == 0 || meta.walks == 0 {
             return Err(bad("z_bins and walks must be at least 1".into()));
         }

@@ -4,7 +4,7 @@
 use crate::boundary::{SpanValues, split_by_span};
 use crate::domain::Domain;
 use gilo_core::{CullPolicy, CullStats, Mixture, Result, ops};
-use gilo_raster::image::{Image, MaskImage};
+use gilo_image::{Image, MaskImage};
 use gilo_raster::render::{Backend, PatchMask, RenderOptions, render_mixture};
 use std::time::Instant;
 

@@ -12,12 +12,12 @@
 //! `(seed, p)`, so results are bit-identical for any number of threads.
 
 use crate::domain::Domain;
-use crate::grid::PixelGrid;
 use crate::reference::ReferenceVolume;
 use gilo_core::synthetic::Rng;
 use gilo_core::{GiloError, Result};
-use gilo_raster::frame::Filter;
-use gilo_raster::image::Image;
+use gilo_image::Filter;
+use gilo_image::Frame;
+use gilo_image::Image;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::f64::consts::TAU;
@@ -148,7 +148,7 @@ struct Starts {
 }
 
 impl Starts {
-    fn new(domain: &Domain, grid: &PixelGrid, pixel: usize, footprint: Filter) -> Self {
+    fn new(domain: &Domain, grid: &Frame, pixel: usize, footprint: Filter) -> Self {
         let centre = grid.centre_of(pixel);
         let [hx, hy] = grid.pixel_size();
         match footprint {
@@ -185,7 +185,7 @@ fn pixel_stream(seed: u64, index: usize) -> Rng {
 /// accumulator made by `init` with `record`; `None` for exterior pixels.
 fn run_pixels<A: Send>(
     domain: &Domain,
-    grid: &PixelGrid,
+    grid: &Frame,
     walks: u32,
     seed: u64,
     opts: &WosOptions,
@@ -198,7 +198,7 @@ fn run_pixels<A: Send>(
     }
     let started = Instant::now();
     let inside = domain.interior(grid);
-    let per_pixel: Vec<(Option<A>, u64, u64)> = (0..grid.len())
+    let per_pixel: Vec<(Option<A>, u64, u64)> = (0..grid.pixels())
         .into_par_iter()
         .map(|p| {
             if !inside[p] {
@@ -284,8 +284,8 @@ pub fn harmonic_measure_with(
         |h: &mut Vec<u32>, z| h[bin(z)] += 1,
     )?;
     let scale = z_bins as f64 / f64::from(walks_per_pixel);
-    let mut slices = vec![vec![0f32; grid.len()]; z_bins];
-    let mut mask = vec![0f32; grid.len()];
+    let mut slices = vec![vec![0f32; grid.pixels()]; z_bins];
+    let mut mask = vec![0f32; grid.pixels()];
     for (p, h) in hist.iter().enumerate() {
         if let Some(h) = h {
             mask[p] = 1.0;
@@ -299,7 +299,7 @@ pub fn harmonic_measure_with(
         width,
         height,
         z_bins,
-        bbox: grid.bbox,
+        bbox: grid.bbox(),
         slices,
         mask,
         walks: walks_per_pixel,

@@ -1,12 +1,12 @@
 //! Fixed-basis baselines on the disk: error against the closed form falls as K grows; float
 //! counts; full-K Haar is exact.
 
+use gilo_image::Image;
 use gilo_poisson::baselines::gauss1d::Gaussians1d;
 use gilo_poisson::baselines::haar::HaarTopK;
 use gilo_poisson::baselines::{VertexBaseline, VertexField};
 use gilo_poisson::disk::closed_form_image;
 use gilo_poisson::{Domain, ReferenceVolume, wos};
-use gilo_raster::image::Image;
 use std::f64::consts::TAU;
 
 fn g(z: f64) -> f64 {

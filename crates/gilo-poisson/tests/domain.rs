@@ -103,7 +103,7 @@ fn interior_follows_even_odd_rules() {
         let d = Domain::builtin(name).unwrap();
         let grid = d.grid(37, 29).unwrap();
         let mask = d.mask_image(37, 29).unwrap();
-        for p in 0..grid.len() {
+        for p in 0..grid.pixels() {
             assert_eq!(mask.data[p] == 1.0, d.contains(grid.centre_of(p)), "{name} pixel {p}");
         }
     }

@@ -4,13 +4,13 @@
 
 use gilo_core::{CullPolicy, Mixture};
 use gilo_fit::fit::Budget;
+use gilo_image::Filter;
+use gilo_image::Image;
 use gilo_poisson::boundary::{SpanValues, held_out_cases, lobes_1d};
 use gilo_poisson::domain::ZSpan;
 use gilo_poisson::kernel::{fit_config, fit_kernel, kernel_domain};
 use gilo_poisson::solve::solve;
 use gilo_poisson::{Domain, WosOptions, disk, wos};
-use gilo_raster::frame::Filter;
-use gilo_raster::image::Image;
 use gilo_raster::render::Backend;
 use std::sync::atomic::AtomicBool;
 

@@ -3,13 +3,13 @@
 
 use gilo_core::{CullPolicy, Mixture};
 use gilo_fit::fit::Budget;
+use gilo_image::Filter;
+use gilo_image::Image;
 use gilo_poisson::boundary::{SpanValues, read_boundary};
 use gilo_poisson::domain::ZSpan;
 use gilo_poisson::kernel::{fit_config, fit_kernel};
 use gilo_poisson::solve::solve;
 use gilo_poisson::{Curve, Domain, WosOptions, wos};
-use gilo_raster::frame::Filter;
-use gilo_raster::image::Image;
 use gilo_raster::render::Backend;
 use std::f64::consts::TAU;
 use std::path::PathBuf;
@@ -47,7 +47,7 @@ fn errors(domain: &Domain, u: &Image, size: u32, inset: f64, exact: impl Fn([f64
     let grid = domain.grid(size, size).unwrap();
     let inside = domain.interior(&grid);
     let (mut worst, mut worst_inset, mut err2, mut ref2) = (0.0f64, 0.0f64, 0.0, 0.0);
-    for p in (0..grid.len()).filter(|&p| inside[p]) {
+    for p in (0..grid.pixels()).filter(|&p| inside[p]) {
         let c = grid.centre_of(p);
         let (v, e) = (f64::from(u.data[p]), exact(c));
         worst = worst.max((v - e).abs());

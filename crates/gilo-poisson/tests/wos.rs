@@ -1,10 +1,10 @@
 //! Walk on Spheres against the disk's closed form, within Monte Carlo error; normalisation,
 //! determinism and the reference file.
 
+use gilo_image::Filter;
 use gilo_poisson::disk::closed_form_at;
 use gilo_poisson::wos::{self, WosOptions};
 use gilo_poisson::{Domain, ReferenceVolume};
-use gilo_raster::frame::Filter;
 use std::f64::consts::TAU;
 
 /// A smooth test boundary condition with a few harmonics and a bump.
@@ -33,7 +33,7 @@ fn wos_solve_matches_the_disk_closed_form() {
     let sol = wos::solve_with(&disk, &g, w, h, n, 11, &opts).unwrap();
     let grid = disk.grid(w, h).unwrap();
     let (mut worst, mut checked) = (0.0f64, 0);
-    for p in 0..grid.len() {
+    for p in 0..grid.pixels() {
         let c = grid.centre_of(p);
         if !disk.contains(c) {
             assert_eq!(sol.image.data[p], 0.0);
@@ -57,7 +57,7 @@ fn wos_solve_matches_the_disk_closed_form() {
 }
 
 /// The closed form averaged over pixel `p`'s box ∩ disk, by the midpoint rule on a 32×32 sub-grid.
-fn pixel_average(disk: &Domain, grid: &gilo_poisson::PixelGrid, p: usize) -> f64 {
+fn pixel_average(disk: &Domain, grid: &gilo_image::Frame, p: usize) -> f64 {
     let ([cx, cy], [hx, hy], n) = (grid.centre_of(p), grid.pixel_size(), 32);
     let (mut sum, mut count) = (0.0, 0);
     for a in 0..n {
@@ -80,7 +80,7 @@ fn pixel_footprint_walks_give_pixel_averages() {
     let sol = wos::solve_with(&disk, &g, w, h, n, 12, &opts).unwrap();
     let grid = disk.grid(w, h).unwrap();
     let (mut worst, mut off_centre) = (0.0f64, 0.0f64);
-    for p in (0..grid.len()).filter(|&p| disk.contains(grid.centre_of(p))) {
+    for p in (0..grid.pixels()).filter(|&p| disk.contains(grid.centre_of(p))) {
         let (u, se) = (f64::from(sol.image.data[p]), f64::from(sol.std_error.data[p]));
         let average = pixel_average(&disk, &grid, p);
         // 4σ, the ε-shell bias, and the sub-grid quadrature of the average.
@@ -101,9 +101,9 @@ fn harmonic_measure_integrates_to_the_closed_form_and_to_one() {
     assert_eq!((r.slices.len(), r.z_bins, r.walks), (bins, bins, n));
     assert_eq!(r.z_spans, [gilo_poisson::domain::ZSpan::WHOLE_CLOSED]);
     let u = r.integrate(&g);
-    let grid = r.grid();
+    let grid = r.grid().unwrap();
     let mut worst = 0.0f64;
-    for p in 0..grid.len() {
+    for p in 0..grid.pixels() {
         let col = r.column(p);
         if r.mask[p] == 0.0 {
             assert!(col.iter().all(|&v| v == 0.0) && u.data[p] == 0.0);
@@ -225,7 +225,7 @@ fn wos_reproduces_a_harmonic_polynomial_on_every_builtin() {
         let grid = d.grid(8, 8).unwrap();
         let bias = WosOptions::for_domain(&d).epsilon * (2.0 * 2f64.sqrt() + 0.5);
         let mut worst = 0.0f64;
-        for p in 0..grid.len() {
+        for p in 0..grid.pixels() {
             if !d.contains(grid.centre_of(p)) {
                 continue;
             }

@@ -12,9 +12,9 @@
 //! changes `L` by `2·δ·∂L/∂Σ01`.
 
 use crate::cpu::RawGrad;
-use crate::frame::{Filter, Frame};
 use crate::lobe::effective_cov;
 use gilo_core::Mixture;
+use gilo_image::{Filter, Frame};
 
 /// ∂L/∂(weight, mean, covariance) for every lobe, laid out like the mixture's arrays.
 #[derive(Debug, Clone, PartialEq)]

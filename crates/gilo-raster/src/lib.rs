@@ -14,19 +14,17 @@ pub mod bench;
 pub mod cpu;
 pub mod cutoff;
 pub mod exp;
-pub mod frame;
 pub mod gpu;
 pub mod grad;
-pub mod image;
 pub mod lobe;
 pub mod render;
 pub mod shaders;
 pub mod tiles;
 
 pub use cutoff::Cutoff;
-pub use frame::{Filter, Frame};
+/// The image, mask and pixel-grid types of the rasteriser's signatures (from gilo-image).
+pub use gilo_image::{Filter, Frame, Image, MaskImage};
 pub use grad::LobeGrads;
-pub use image::{Image, MaskImage};
 pub use render::{
     Backend, PatchMask, RenderOptions, RenderReport, Tuning, render_backward, render_mixture, render_mixture_report,
 };

@@ -13,9 +13,9 @@
 
 use crate::cutoff::Cutoff;
 use crate::exp::{exp_approx, fmax, fmin};
-use crate::frame::{Filter, Frame};
 use bytemuck::{Pod, Zeroable};
 use gilo_core::{GiloError, Mixture, Result};
+use gilo_image::{Filter, Frame};
 use rayon::prelude::*;
 
 /// Largest supported channel count C.

@@ -7,13 +7,13 @@
 
 use crate::cpu::{self, ForwardStats, SimdLevel};
 use crate::cutoff::{Cutoff, DEFAULT_TOLERANCE};
-use crate::frame::{Filter, Frame};
 use crate::gpu::{self, Availability, GpuContext};
 use crate::grad::LobeGrads;
-use crate::image::{Image, MaskImage};
 use crate::lobe::{self, Prepared};
 use crate::tiles::TileGrid;
 use gilo_core::{GiloError, Mixture, Result};
+use gilo_image::{Filter, Frame};
+use gilo_image::{Image, MaskImage};
 use std::str::FromStr;
 use std::sync::Arc;
 use std::time::Instant;

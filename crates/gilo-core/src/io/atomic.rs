@@ -67,3 +67,14 @@ impl Drop for AtomicFile {
         }
     }
 }
+
+/// Writes `bytes` to `path` through an [`AtomicFile`] (temporary sibling, fsync, rename), so the
+/// file appears whole or not at all; errors name `path`.
+pub fn write_atomically(path: &Path, bytes: &[u8]) -> crate::Result<()> {
+    let write = || -> std::io::Result<()> {
+        let mut file = AtomicFile::create(path)?;
+        file.write_all(bytes)?;
+        file.commit()
+    };
+    write().map_err(|e| crate::GiloError::Io(e).in_file(path))
+}

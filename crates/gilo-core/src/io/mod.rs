@@ -8,7 +8,7 @@ mod hybrid;
 mod json;
 mod safetensors;
 
-pub use atomic::AtomicFile;
+pub use atomic::{AtomicFile, write_atomically};
 pub use hybrid::{HYBRID_TAG, read_hybrid, write_hybrid};
 
 use crate::error::{GiloError, Result};

@@ -12,10 +12,10 @@
 pub mod gauss1d;
 pub mod haar;
 
-use crate::grid::PixelGrid;
 use crate::reference::ReferenceVolume;
 use gilo_core::{GiloError, Result};
-use gilo_raster::image::Image;
+use gilo_image::Frame;
+use gilo_image::Image;
 
 /// An `nx × ny` grid of vertices spanning a bbox corner to corner:
 /// vertex `(a, b)` sits at `(x0 + a(x1 − x0)/(nx − 1), y0 + b(y1 − y0)/(ny − 1))`.
@@ -37,7 +37,7 @@ impl VertexGrid {
                 "a vertex grid needs at least 2x2 vertices, got {nx}x{ny}"
             )));
         }
-        PixelGrid::new(1, 1, bbox)?;
+        Frame::new(1, 1, bbox)?;
         Ok(Self { nx, ny, bbox })
     }
 
@@ -77,7 +77,7 @@ pub struct VertexField {
     /// The vertices.
     pub vertices: VertexGrid,
     /// The output pixel grid (the reference's).
-    pub pixels: PixelGrid,
+    pub pixels: Frame,
     /// The reference's interior mask.
     pub mask: Vec<f32>,
     /// Bins B of the reference.
@@ -92,7 +92,7 @@ impl VertexField {
     /// of the nearest interior pixel within one vertex spacing (plus two pixels), else zeros.
     pub fn sample(reference: &ReferenceVolume, nx: usize, ny: usize) -> Result<(Self, Vec<Vec<f64>>)> {
         let vertices = VertexGrid::new(nx, ny, reference.bbox)?;
-        let pixels = reference.grid();
+        let pixels = reference.grid()?;
         let (w, h) = (pixels.width as usize, pixels.height as usize);
         let inside = |i: usize, j: usize| reference.mask[j * w + i] != 0.0;
         let reach = ((w as f64 / (nx - 1) as f64).max(h as f64 / (ny - 1) as f64)).ceil() as usize + 2;
@@ -127,7 +127,7 @@ impl VertexField {
 
     /// Bilinear interpolation of per-vertex `u` to the interior pixels (0 outside).
     pub fn to_image(&self, vertex_u: &[f64]) -> Image {
-        let data = (0..self.pixels.len())
+        let data = (0..self.pixels.pixels())
             .map(|p| {
                 if self.mask[p] == 0.0 {
                     return 0.0;

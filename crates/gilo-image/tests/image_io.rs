@@ -1,14 +1,19 @@
 //! Image files: EXR round trips for C = 1..=4, PNG previews, PNG input, PNG masks (grey 8/16 bit
-//! and indexed), atomic writes, errors that name the file, and the shared environment maps.
+//! and indexed), Radiance HDR input, atomic writes, errors that name the file, and the shared
+//! environment maps.
 
-use gilo_raster::image::read_mask_png;
-use gilo_raster::{Image, MaskImage};
+use gilo_image::read_mask_png;
+use gilo_image::{Image, MaskImage};
 use std::path::{Path, PathBuf};
 
 fn dir(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("gilo-raster-{name}-{}", std::process::id()));
+    let d = std::env::temp_dir().join(format!("gilo-image-{name}-{}", std::process::id()));
     std::fs::create_dir_all(&d).unwrap();
     d
+}
+
+fn shared_envmaps() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/envmaps")
 }
 
 fn ramp(w: u32, h: u32, c: usize) -> Image {
@@ -104,13 +109,9 @@ fn errors_name_the_file() {
 
 #[test]
 fn reads_shared_environment_maps() {
-    let dir = Path::new("/work/shared/data/envmaps");
-    let Ok(entries) = std::fs::read_dir(dir) else {
-        eprintln!("skipping: {} not present", dir.display());
-        return;
-    };
+    let dir = shared_envmaps();
     let mut n = 0;
-    for e in entries.filter_map(|e| e.ok()) {
+    for e in std::fs::read_dir(&dir).unwrap().filter_map(|e| e.ok()) {
         let p = e.path();
         if p.extension().is_some_and(|x| x == "exr") {
             let img = Image::read(&p).unwrap();
@@ -121,4 +122,81 @@ fn reads_shared_environment_maps() {
         }
     }
     assert!(n > 0);
+}
+
+/// A flat (not run-length encoded) Radiance file written byte by byte, independently of any
+/// encoder: RGBE `(m_r, m_g, m_b, e)` is `m · 2^(e − 136)`.
+fn flat_rgbe(width: u32, height: u32, pixels: &[[u8; 4]]) -> Vec<u8> {
+    let mut bytes = format!("#?RADIANCE\nFORMAT=32-bit_rle_rgbe\n\n-Y {height} +X {width}\n").into_bytes();
+    for p in pixels {
+        bytes.extend_from_slice(p);
+    }
+    bytes
+}
+
+#[test]
+fn radiance_hdr_reads_flat_rgbe_exactly() {
+    let d = dir("hdr");
+    let pixels =
+        [[128, 64, 32, 129], [255, 1, 0, 140], [0, 0, 0, 0], [200, 100, 50, 100], [1, 2, 3, 128], [9, 9, 9, 136]];
+    let p = d.join("flat.hdr");
+    std::fs::write(&p, flat_rgbe(3, 2, &pixels)).unwrap();
+    let img = Image::read(&p).unwrap();
+    assert_eq!((img.width, img.height, img.channels), (3, 2, 3));
+    for (k, px) in pixels.iter().enumerate() {
+        for c in 0..3 {
+            let expected = if px[3] == 0 { 0.0 } else { px[c] as f64 * 2f64.powi(px[3] as i32 - 136) };
+            let got = img.data[k * 3 + c] as f64;
+            // The decoder may centre the mantissa bin (m + ½): allow half a step.
+            let step = if px[3] == 0 { 0.0 } else { 2f64.powi(px[3] as i32 - 136) };
+            assert!(
+                (got - expected).abs() <= 0.5 * step + 1e-12 * expected,
+                "pixel {k} channel {c}: {got} vs {expected}"
+            );
+        }
+    }
+}
+
+#[test]
+fn radiance_hdr_matches_the_exr_it_was_encoded_from() {
+    // A shared map, downsampled, encoded to run-length RGBE by the `image` crate's encoder,
+    // read back: RGBE keeps 8 mantissa bits, so each sample is within 1/128 of its channel max.
+    let src = Image::read(&shared_envmaps().join("studio.exr")).unwrap();
+    let (w, h) = (64u32, 32u32);
+    let mut rgb = Vec::with_capacity((w * h * 3) as usize);
+    for y in 0..h {
+        for x in 0..w {
+            for c in 0..3 {
+                rgb.push(src.get(x * src.width / w, y * src.height / h, c));
+            }
+        }
+    }
+    let pixels: Vec<image::Rgb<f32>> = rgb.chunks_exact(3).map(|p| image::Rgb([p[0], p[1], p[2]])).collect();
+    let mut bytes = Vec::new();
+    image::codecs::hdr::HdrEncoder::new(&mut bytes).encode(&pixels, w as usize, h as usize).unwrap();
+    let p = dir("hdr-rle").join("studio.hdr");
+    std::fs::write(&p, &bytes).unwrap();
+    let back = Image::read(&p).unwrap();
+    assert_eq!((back.width, back.height, back.channels), (w, h, 3));
+    for (k, (a, b)) in back.data.iter().zip(&rgb).enumerate() {
+        let px = &rgb[k / 3 * 3..k / 3 * 3 + 3];
+        let scale = px.iter().fold(0f32, |m, v| m.max(v.abs()));
+        assert!((a - b).abs() <= scale / 128.0 + 1e-30, "sample {k}: {a} vs {b}");
+    }
+}
+
+#[test]
+fn radiance_hdr_bad_input_names_the_file() {
+    let d = dir("hdr-bad");
+    let cases: [(&str, Vec<u8>); 3] = [
+        ("garbage.hdr", b"P6 not radiance".to_vec()),
+        ("truncated.hdr", flat_rgbe(4, 4, &[[1, 2, 3, 130]; 5])),
+        ("huge.hdr", b"#?RADIANCE\nFORMAT=32-bit_rle_rgbe\n\n-Y 1000000 +X 1000000\n".to_vec()),
+    ];
+    for (name, bytes) in cases {
+        let p = d.join(name);
+        std::fs::write(&p, bytes).unwrap();
+        let e = Image::read(&p).unwrap_err().to_string();
+        assert!(e.contains(name), "{name}: {e}");
+    }
 }

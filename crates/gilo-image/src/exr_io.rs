@@ -1,12 +1,12 @@
 //! EXR read/write (linear f32; half and u32 samples are converted on read).
 
-use super::Image;
+use crate::Image;
 use exr::prelude::*;
 use gilo_core::{GiloError, Result};
 use std::path::Path;
 
 /// Channel names written for C = 1..=4 channels.
-pub fn channel_names(channels: usize) -> &'static [&'static str] {
+fn channel_names(channels: usize) -> &'static [&'static str] {
     match channels {
         1 => &["Y"],
         2 => &["R", "G"],
@@ -19,7 +19,8 @@ fn exr_error(e: exr::error::Error) -> GiloError {
     GiloError::Format(format!("EXR: {e}"))
 }
 
-pub(super) fn write_exr(img: &Image, path: &Path) -> Result<()> {
+/// The EXR file bytes of `img` (f32 samples, lossless compression).
+pub(crate) fn encode_exr(img: &Image) -> Result<Vec<u8>> {
     let (w, h, c) = (img.width as usize, img.height as usize, img.channels);
     let list: Vec<AnyChannel<FlatSamples>> = channel_names(c)
         .iter()
@@ -35,10 +36,13 @@ pub(super) fn write_exr(img: &Image, path: &Path) -> Result<()> {
         Encoding::SMALL_LOSSLESS,
         AnyChannels::sort(SmallVec::from_vec(list)),
     );
-    exr::prelude::Image::from_layer(layer).write().to_file(path).map_err(exr_error)
+    let mut bytes = std::io::Cursor::new(Vec::new());
+    exr::prelude::Image::from_layer(layer).write().to_buffered(&mut bytes).map_err(exr_error)?;
+    Ok(bytes.into_inner())
 }
 
-pub(super) fn read_exr(path: &Path) -> Result<Image> {
+/// Reads the first valid layer of an EXR at its largest resolution.
+pub(crate) fn read_exr(path: &Path) -> Result<Image> {
     let image = read()
         .no_deep_data()
         .largest_resolution_level()

@@ -1,10 +1,10 @@
 //! PNG preview output, PNG input (sRGB → linear) and PNG patch masks.
 
-use super::colormap::{colour_map_scalar, exposure, srgb_to_linear, srgb8};
-use super::{Image, MaskImage};
+use crate::colormap::{colour_map_scalar, exposure, srgb_to_linear, srgb8};
+use crate::{Image, MaskImage};
 use gilo_core::{GiloError, Result};
 use std::fs::File;
-use std::io::{BufReader, BufWriter};
+use std::io::BufReader;
 use std::path::Path;
 
 fn png_error(e: impl std::fmt::Display) -> GiloError {
@@ -32,15 +32,17 @@ fn preview(img: &Image) -> (Vec<u8>, png::ColorType) {
     (out, ct)
 }
 
-pub(super) fn write_png_preview(img: &Image, path: &Path) -> Result<()> {
-    let (bytes, ct) = preview(img);
-    let file = File::create(path)?;
-    let mut enc = png::Encoder::new(BufWriter::new(file), img.width, img.height);
+/// The bytes of an 8-bit PNG preview of `img` (see [`preview`]).
+pub(crate) fn encode_png_preview(img: &Image) -> Result<Vec<u8>> {
+    let (samples, ct) = preview(img);
+    let mut bytes = Vec::new();
+    let mut enc = png::Encoder::new(&mut bytes, img.width, img.height);
     enc.set_color(ct);
     enc.set_depth(png::BitDepth::Eight);
     let mut writer = enc.write_header().map_err(png_error)?;
-    writer.write_image_data(&bytes).map_err(png_error)?;
-    writer.finish().map_err(png_error)
+    writer.write_image_data(&samples).map_err(png_error)?;
+    writer.finish().map_err(png_error)?;
+    Ok(bytes)
 }
 
 /// Raw samples of a PNG without colour transforms: (info, samples as u32 per channel value).
@@ -74,7 +76,8 @@ fn decode_raw(path: &Path) -> Result<(png::OutputInfo, Vec<u32>)> {
     Ok((info, out))
 }
 
-pub(super) fn read_png(path: &Path) -> Result<Image> {
+/// Reads a grey, grey+alpha, RGB or RGBA PNG (1–16 bit), decoding sRGB to linear.
+pub(crate) fn read_png(path: &Path) -> Result<Image> {
     let (info, raw) = decode_raw(path)?;
     use png::ColorType::*;
     let (c_in, c_out) = match info.color_type {

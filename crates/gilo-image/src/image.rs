@@ -1,22 +1,19 @@
-//! f32 images: the rasteriser's output, EXR (linear) and PNG (preview) files, and u32 patch masks.
+//! f32 images and u32 patch masks, and the dispatch of their files by extension.
 //!
 //! * EXR is linear f32. Channel names: C = 1 → `Y`; 2 → `R,G`; 3 → `R,G,B`; 4 → `R,G,B,A`.
 //!   Reading accepts any of these (and half or u32 samples, e.g. RGB half environment maps).
-//! * PNG output is a preview: RGB is tone-mapped, scalar data colour-mapped ([`colormap`]).
-//!   PNG input is decoded from sRGB to linear.
+//! * Radiance `.hdr` (RGBE) reads as linear RGB, the other common environment-map format.
+//! * PNG output is a preview: RGB is tone-mapped, scalar data colour-mapped
+//!   ([`colormap`](crate::colormap)). PNG input is decoded from sRGB to linear.
 //! * Masks are greyscale or indexed PNGs whose sample values (palette indices) are patch ids.
-//! * Writes are atomic: a temporary file in the same directory, then a rename.
+//! * Writes are atomic ([`write_atomically`]): a temporary sibling, fsync, then a rename.
 //!
 //! Errors name the file (`path: problem`).
 
-pub mod colormap;
-mod exr_io;
-mod png_io;
-
+use crate::{exr_io, hdr_io, png_io};
+use gilo_core::io::write_atomically;
 use gilo_core::{GiloError, Result};
 use std::path::Path;
-
-pub use png_io::read_mask_png;
 
 /// A W×H image of C f32 channels, interleaved (`data[(y·W + x)·C + c]`), row 0 first.
 #[derive(Debug, Clone, PartialEq)]
@@ -83,19 +80,22 @@ impl Image {
 
     /// Writes `.exr` (linear) or `.png` (preview) by the file extension, atomically.
     pub fn write(&self, path: &Path) -> Result<()> {
-        match extension(path).as_deref() {
-            Some("exr") => atomic_write(path, |tmp| exr_io::write_exr(self, tmp)),
-            Some("png") => atomic_write(path, |tmp| png_io::write_png_preview(self, tmp)),
-            _ => Err(GiloError::InvalidArgument(format!("{}: output must end in .exr or .png", path.display()))),
-        }
+        let bytes = match extension(path).as_deref() {
+            Some("exr") => exr_io::encode_exr(self),
+            Some("png") => png_io::encode_png_preview(self),
+            _ => Err(GiloError::InvalidArgument("output must end in .exr or .png".into())),
+        };
+        bytes.map_err(|e| e.in_file(path)).and_then(|b| write_atomically(path, &b))
     }
 
-    /// Reads an `.exr` (any float type, up to 4 channels) or `.png` (sRGB decoded to linear).
+    /// Reads an `.exr` (any float type, up to 4 channels), a Radiance `.hdr` (linear RGB) or a
+    /// `.png` (sRGB decoded to linear).
     pub fn read(path: &Path) -> Result<Image> {
         let r = match extension(path).as_deref() {
             Some("exr") => exr_io::read_exr(path),
+            Some("hdr") => hdr_io::read_hdr(path),
             Some("png") => png_io::read_png(path),
-            _ => Err(GiloError::InvalidArgument("input image must end in .exr or .png".into())),
+            _ => Err(GiloError::InvalidArgument("input image must end in .exr, .hdr or .png".into())),
         };
         r.map_err(|e| e.in_file(path))
     }
@@ -103,21 +103,4 @@ impl Image {
 
 fn extension(path: &Path) -> Option<String> {
     path.extension().and_then(|e| e.to_str()).map(|e| e.to_ascii_lowercase())
-}
-
-/// Runs `write(tmp)` on a temporary path beside `path`, then renames it over `path`; on failure
-/// the temporary file is removed and the error names `path`.
-pub fn atomic_write(path: &Path, write: impl FnOnce(&Path) -> Result<()>) -> Result<()> {
-    let dir = match path.parent() {
-        Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
-        _ => std::path::PathBuf::from("."),
-    };
-    let name =
-        path.file_name().ok_or_else(|| GiloError::InvalidArgument(format!("{}: not a file path", path.display())))?;
-    let tmp = dir.join(format!(".{}.tmp{}", name.to_string_lossy(), std::process::id()));
-    let result = write(&tmp).and_then(|()| std::fs::rename(&tmp, path).map_err(GiloError::from));
-    if result.is_err() {
-        let _ = std::fs::remove_file(&tmp);
-    }
-    result.map_err(|e| e.in_file(path))
 }

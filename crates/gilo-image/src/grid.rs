@@ -1,4 +1,6 @@
 //! The pixel grid: image size and world domain, with the pixel-centre convention of issue 3.
+//! One convention for every crate: the rasteriser's frame and the Poisson solver's grid are the
+//! same [`Frame`].
 //!
 //! Pixel (column i, row j; row 0 is the first row of the file) samples
 //! `x = x0 + (i + ½)·hx`, `y = y0 + (j + ½)·hy` with `hx = (x1 − x0)/W`, `hy = (y1 − y0)/H`.
@@ -19,6 +21,10 @@ pub struct Frame {
     pub x0: f64,
     /// World y of the top edge of row 0.
     pub y0: f64,
+    /// World x of the right edge of the last column (as given, so `bbox()` round-trips exactly).
+    pub x1: f64,
+    /// World y of the bottom edge of the last row (as given).
+    pub y1: f64,
     /// Pixel width `hx = (x1 − x0)/W`.
     pub hx: f64,
     /// Pixel height `hy = (y1 − y0)/H`.
@@ -47,12 +53,35 @@ impl Frame {
         if !(hx > 0.0 && hy > 0.0 && hx.is_finite() && hy.is_finite()) {
             return Err(GiloError::InvalidArgument(format!("domain {x0},{y0},{x1},{y1} gives degenerate pixels")));
         }
-        Ok(Self { width, height, x0, y0, hx, hy })
+        Ok(Self { width, height, x0, y0, x1, y1, hx, hy })
     }
 
     /// The sub-frame of rows `r0..r1` (same pixels, the band's own row numbering).
     pub fn rows(&self, r0: u32, r1: u32) -> Frame {
-        Frame { height: r1 - r0, y0: self.y0 + r0 as f64 * self.hy, ..*self }
+        let y1 = if r1 == self.height { self.y1 } else { self.y0 + r1 as f64 * self.hy };
+        Frame { height: r1 - r0, y0: self.y0 + r0 as f64 * self.hy, y1, ..*self }
+    }
+
+    /// The world rectangle `[x0, y0, x1, y1]` the frame was made from.
+    pub fn bbox(&self) -> [f64; 4] {
+        [self.x0, self.y0, self.x1, self.y1]
+    }
+
+    /// Pixel size `[hx, hy]`.
+    pub fn pixel_size(&self) -> [f64; 2] {
+        [self.hx, self.hy]
+    }
+
+    /// Centre of the pixel with flat index `j·W + i` (row-major, row 0 first).
+    pub fn centre_of(&self, index: usize) -> [f64; 2] {
+        let w = self.width as usize;
+        self.pixel_centre((index % w) as u32, (index / w) as u32)
+    }
+
+    /// Continuous pixel coordinates of a world point with pixel centres at integers:
+    /// `((x − x0)/hx − ½, (y − y0)/hy − ½)`.
+    pub fn to_pixel(&self, p: [f64; 2]) -> [f64; 2] {
+        [(p[0] - self.x0) / self.hx - 0.5, (p[1] - self.y0) / self.hy - 0.5]
     }
 
     /// World coordinates of the centre of pixel (i, j): `(x0 + (i+½)hx, y0 + (j+½)hy)`.
