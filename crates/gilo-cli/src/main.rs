@@ -9,6 +9,7 @@ mod bench_raster;
 mod bench_scene;
 mod bench_spectral;
 mod demo;
+mod env;
 mod fit;
 mod mix;
 mod poisson;
@@ -42,6 +43,9 @@ enum Command {
     /// Fluorescent spectral materials: fitted spectra, hybrid operators, closed-form colours.
     #[command(subcommand)]
     Spectral(spectral::SpectralCommand),
+    /// Environment maps: equirect ↔ octahedral conversion that conserves ∫L dω.
+    #[command(subcommand)]
+    Env(env::EnvCommand),
     /// Measured speed summaries (ratios within one run).
     #[command(subcommand)]
     Bench(BenchCommand),
@@ -69,6 +73,7 @@ fn run(cli: Cli) -> Result<(), GiloError> {
         Command::Fit(cmd) => fit::run(cmd),
         Command::Poisson(cmd) => poisson::run(cmd),
         Command::Spectral(cmd) => spectral::run(cmd),
+        Command::Env(cmd) => env::run(cmd),
         Command::Bench(BenchCommand::Core(a)) => bench_core::run(a),
         Command::Bench(BenchCommand::Fit(a)) => bench_fit::run(a),
         Command::Bench(BenchCommand::Raster(a)) => bench_raster::run(a),

@@ -47,9 +47,23 @@ pub const OCTAHEDRAL_AREA_ELEMENT: f64 = 4.0 * PI;
 /// interface): `θ = π(j + ½)/H` from +y, `φ = 2π(i + ½)/W + rotation`,
 /// `ω = (sin θ cos φ, cos θ, sin θ sin φ)`.
 pub fn equirect_direction(i: u32, j: u32, width: u32, height: u32, rotation_deg: f64) -> [f64; 3] {
-    let theta = PI * (j as f64 + 0.5) / height as f64;
-    let phi = 2.0 * PI * (i as f64 + 0.5) / width as f64 + rotation_deg.to_radians();
+    equirect_to_sphere((i as f64 + 0.5) / width as f64, (j as f64 + 0.5) / height as f64, rotation_deg)
+}
+
+/// The direction of the continuous equirectangular point `(s, t) ∈ [0, 1]²` (`s` across, `t`
+/// down): `θ = π t`, `φ = 2π s + rotation`, `ω = (sin θ cos φ, cos θ, sin θ sin φ)`.
+pub fn equirect_to_sphere(s: f64, t: f64, rotation_deg: f64) -> [f64; 3] {
+    let theta = PI * t;
+    let phi = 2.0 * PI * s + rotation_deg.to_radians();
     [theta.sin() * phi.cos(), theta.cos(), theta.sin() * phi.sin()]
+}
+
+/// The inverse of [`equirect_to_sphere`] for a unit vector: `(s, t)` with `s ∈ [0, 1)` (wrapped)
+/// and `t ∈ [0, 1]`.
+pub fn sphere_to_equirect(d: [f64; 3], rotation_deg: f64) -> [f64; 2] {
+    let t = d[1].clamp(-1.0, 1.0).acos() / PI;
+    let s = ((d[2].atan2(d[0]) - rotation_deg.to_radians()) / (2.0 * PI)).rem_euclid(1.0);
+    [if s >= 1.0 { 0.0 } else { s }, t]
 }
 
 /// The solid angle of row j of a W×H equirectangular map's pixels:
