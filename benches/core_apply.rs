@@ -1,6 +1,9 @@
 //! Pairs per second of apply (MATH.md §2): 3D kernel × 1D input and 4D × 2D, with and without
 //! culling, against the plain O(I·J) loop of `gilo_core::reference`, all in one run.
 
+// `criterion_group!` expands to undocumented public functions.
+#![allow(missing_docs)]
+
 use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
 use gilo::core::synthetic::apply_bench_case;
 use gilo::core::{CullPolicy, ops, reference};

@@ -3,6 +3,9 @@
 //! Goldberger–Roweis (Runnalls start, 8 candidate clusters, at most 5 rounds). The lobes are
 //! spread at a constant density, so the neighbourhoods look alike at every N.
 
+// `criterion_group!` expands to undocumented public functions.
+#![allow(missing_docs)]
+
 use criterion::{BenchmarkId, Criterion, SamplingMode, Throughput, criterion_group, criterion_main};
 use gilo::core::Mixture;
 use gilo::core::synthetic::{Rng, spread_input};

@@ -5,6 +5,9 @@
 //! estimated fraction of vector peak, and the 10⁶-lobe 2048² RGB render on the GPU (set
 //! GILO_BENCH_SKIP_GPU_SCALE=1 to skip that one, which takes minutes on lavapipe).
 
+// `criterion_group!` expands to undocumented public functions.
+#![allow(missing_docs)]
+
 use criterion::{Criterion, Throughput};
 use gilo_raster::bench::{BenchOptions, bench_mixture, bench_mixture_sigma, naive_render, summary};
 use gilo_raster::gpu::{self, Availability};

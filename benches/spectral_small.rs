@@ -3,6 +3,9 @@
 //! hybrid operator of 8 off-diagonal + 6 diagonal lobes applied to a 4-lobe spectrum (MATH.md
 //! §7), composed with itself, and sampled with n = 4 (the paper's Eq. 20).
 
+// `criterion_group!` expands to undocumented public functions.
+#![allow(missing_docs)]
+
 use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
 use gilo::core::hybrid::HybridOperator;
 use gilo::core::small::{self, Lobe1, Lobe2, SmallHybrid};

@@ -46,12 +46,12 @@ pub struct FitOptions {
     /// Seed of every random choice.
     #[arg(long, default_value_t = 1)]
     seed: u64,
-    /// auto | gpu | cpu.
-    #[arg(long, default_value = "cpu")]
-    backend: String,
-    /// Loss tone curve: auto (log1p for EXR, linear otherwise), linear or log1p.
-    #[arg(long, default_value = "auto")]
-    tone: String,
+    /// Where the rasteriser runs.
+    #[arg(long, value_enum, default_value_t = Backend::default())]
+    backend: Backend,
+    /// Loss tone curve [default: log1p for EXR input, linear otherwise].
+    #[arg(long, value_enum)]
+    tone: Option<Tone>,
     /// Output mixture (.json or .safetensors).
     #[arg(short, long)]
     output: PathBuf,
@@ -131,12 +131,7 @@ pub fn budget(
 
 fn config(o: &FitOptions, hdr: bool) -> Result<(FitConfig, Backend), GiloError> {
     let budget = budget(o.gaussians, o.target_psnr, o.target_rel_l2, o.max_gaussians)?;
-    let tone = match o.tone.as_str() {
-        "auto" if hdr => Tone::Log1p,
-        "auto" | "linear" => Tone::Linear,
-        "log1p" => Tone::Log1p,
-        t => return Err(GiloError::InvalidArgument(format!("unknown tone '{t}' (auto, linear, log1p)"))),
-    };
+    let tone = o.tone.unwrap_or(if hdr { Tone::Log1p } else { Tone::Linear });
     let cfg = FitConfig {
         budget,
         iterations: o.iters,
@@ -148,7 +143,7 @@ fn config(o: &FitOptions, hdr: bool) -> Result<(FitConfig, Backend), GiloError> 
         lr_weight: o.lr_weight,
         ..Default::default()
     };
-    Ok((cfg, o.backend.parse()?))
+    Ok((cfg, o.backend))
 }
 
 /// Runs one `gilo fit` subcommand.

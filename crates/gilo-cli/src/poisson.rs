@@ -11,6 +11,7 @@ use gilo_poisson::kernel::{finish_kernel, fit_config, kernel_domain, kernel_slic
 use gilo_poisson::solve::solve;
 use gilo_poisson::wos::WosOptions;
 use gilo_poisson::{Domain, ReferenceVolume, wos};
+use gilo_raster::Backend;
 use serde_json::json;
 use std::path::{Path, PathBuf};
 
@@ -70,7 +71,7 @@ pub struct ReferenceArgs {
     walks: u32,
     /// What a pixel holds: `pixel`, its average (walks start uniformly over the pixel box, and
     /// the fit uses the pixel filter), or `point`, the value at its centre.
-    #[arg(long, default_value = "pixel")]
+    #[arg(long, value_enum, default_value_t = Filter::Pixel)]
     footprint: Filter,
     /// Seed.
     #[arg(long, default_value_t = 1)]
@@ -105,9 +106,9 @@ pub struct FitArgs {
     /// Seed.
     #[arg(long, default_value_t = 1)]
     seed: u64,
-    /// auto | gpu | cpu.
-    #[arg(long, default_value = "cpu")]
-    backend: String,
+    /// Where the rasteriser runs.
+    #[arg(long, value_enum, default_value_t = Backend::default())]
+    backend: Backend,
     /// Output kernel (.json or .safetensors); the checkpoint sits beside it.
     #[arg(short, long)]
     output: PathBuf,
@@ -137,9 +138,9 @@ pub struct SolveArgs {
     /// The paper's K-σ overlap test.
     #[arg(long, allow_hyphen_values = true)]
     cull_sigma: Option<f64>,
-    /// auto | gpu | cpu.
-    #[arg(long, default_value = "cpu")]
-    backend: String,
+    /// Where the rasteriser runs.
+    #[arg(long, value_enum, default_value_t = Backend::default())]
+    backend: Backend,
     /// Output image (.exr linear; a colour-mapped .png preview is written beside it).
     #[arg(short, long)]
     output: PathBuf,
@@ -205,8 +206,7 @@ pub fn run(cmd: PoissonCommand) -> Result<(), GiloError> {
             }
             let config = FitConfig { checkpoint_every: a.checkpoint_every, ..fit_config(budget, a.iters, a.seed) };
             let slicer = kernel_slicer(&reference)?;
-            let (fitter, seconds) =
-                crate::fit::run_with_checkpoints(&slicer, &config, a.backend.parse()?, &a.output, a.resume)?;
+            let (fitter, seconds) = crate::fit::run_with_checkpoints(&slicer, &config, a.backend, &a.output, a.resume)?;
             let (kernel, eval) = finish_kernel(&fitter, &domain, &reference)?;
             write_mixture(&a.output, &kernel)?;
             let _ = std::fs::remove_file(checkpoint_path(&a.output));
@@ -222,7 +222,7 @@ pub fn run(cmd: PoissonCommand) -> Result<(), GiloError> {
             let g = read_boundary(&a.boundary, &domain.z_spans())?;
             let policy = CullPolicy { mass_eps: a.cull_mass, sigma_k: a.cull_sigma };
             policy.check()?;
-            let s = solve(&kernel, &g, &domain, parse_size(&a.size)?, &policy, a.backend.parse()?)?;
+            let s = solve(&kernel, &g, &domain, parse_size(&a.size)?, &policy, a.backend)?;
             write_with_preview(&s.image, &a.output)?;
             println!(
                 "{}",

@@ -4,9 +4,10 @@
 use crate::args::{load, load_json, parse_list};
 use clap::Args;
 use gilo_core::GiloError;
+use gilo_image::Filter;
 use gilo_image::read_mask_png;
 use gilo_raster::cutoff::DEFAULT_TOLERANCE;
-use gilo_raster::{PatchMask, RenderOptions, render_mixture_report};
+use gilo_raster::{Backend, PatchMask, RenderOptions, render_mixture_report};
 use std::path::{Path, PathBuf};
 
 /// Options of `gilo mix render`.
@@ -24,12 +25,12 @@ pub struct RenderArgs {
     /// Output image: .exr (linear; Y, R,G or R,G,B(,A)) or .png (tone- or colour-mapped preview).
     #[arg(short, long)]
     pub output: PathBuf,
-    /// auto (a hardware GPU if present, else the CPU path with a warning), gpu or cpu.
-    #[arg(long, default_value = "auto")]
-    pub backend: String,
-    /// point (sample at pixel centres) or pixel (add the pixel's variance h²/12 per axis).
-    #[arg(long, default_value = "point")]
-    pub filter: String,
+    /// Where the rasteriser runs.
+    #[arg(long, value_enum, default_value_t = Backend::default())]
+    pub backend: Backend,
+    /// How a lobe is sampled at a pixel.
+    #[arg(long, value_enum, default_value_t = Filter::default())]
+    pub filter: Filter,
     /// Relative mass each lobe may lose to its cutoff (L1 error ≤ tolerance · Σ|w|).
     #[arg(long, default_value_t = DEFAULT_TOLERANCE)]
     pub tolerance: f64,
@@ -78,8 +79,8 @@ pub fn run(a: RenderArgs) -> Result<(), GiloError> {
     let domain: [f64; 4] =
         d.try_into().map_err(|_| GiloError::InvalidArgument("--domain needs four numbers x0,y0,x1,y1".into()))?;
     let mut opts = RenderOptions::new(width, height, domain);
-    opts.backend = a.backend.parse()?;
-    opts.filter = a.filter.parse()?;
+    opts.backend = a.backend;
+    opts.filter = a.filter;
     opts.tolerance = a.tolerance;
     if let (Some(mask), Some(ids)) = (&a.mask, &a.patch_ids) {
         let mask_img = read_mask_png(mask)?;

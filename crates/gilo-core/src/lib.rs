@@ -4,6 +4,8 @@
 //! C ≥ 1 weight channels. A kernel `K(x, y)` is a mixture whose first `out_dim` coordinates are
 //! the output `x`. The operations in [`ops`] are exact; [`cull`] drops negligible pairs with a
 //! recorded bound on the L1 error, and [`io`] reads and writes JSON and safetensors files.
+//! [`quadrature`] holds the Gauss–Legendre references the closed forms are tested against, and
+//! [`synthetic`] the seeded generator and random mixtures of tests and benches.
 
 pub mod cull;
 pub mod error;
@@ -13,6 +15,7 @@ pub mod linalg;
 pub mod mixture;
 pub mod ops;
 mod pairwise;
+pub mod quadrature;
 pub mod reference;
 pub mod small;
 pub mod stochastic;

@@ -120,3 +120,36 @@ pub fn spectral_bench_case(rng: &mut Rng) -> Result<(Mixture, Mixture, Mixture)>
     let input = spectrum(rng, 4, (1.0, 80.0), (0.1, 1.0))?;
     Ok((off, diag, input))
 }
+
+/// A random SPD matrix (row-major `d×d`): `s · L Lᵀ` with `L` lower-triangular (diagonal in
+/// `[0.8, 1]`, off-diagonal in `[−¼, ¼]`) and one scale `s ∈ [lo, hi)` for the whole matrix.
+pub fn random_spd(rng: &mut Rng, d: usize, lo: f64, hi: f64) -> Vec<f64> {
+    let mut l = vec![0.0; d * d];
+    for i in 0..d {
+        for j in 0..=i {
+            l[i * d + j] = if i == j { rng.uniform(0.8, 1.0) } else { rng.uniform(-0.25, 0.25) };
+        }
+    }
+    let scale = rng.uniform(lo, hi);
+    (0..d * d).map(|e| scale * (0..d).map(|k| l[(e / d) * d + k] * l[(e % d) * d + k]).sum::<f64>()).collect()
+}
+
+/// A random mixture of `n` lobes for tests: weights in `[−½, 3/2)` per channel (so signs mix),
+/// means in `[−1, 1]^dim`, covariances from [`random_spd`] with scales in `[lo, hi)`.
+pub fn random_mixture(rng: &mut Rng, n: usize, dim: usize, channels: usize, lo: f64, hi: f64) -> Result<Mixture> {
+    let mut m = Mixture::new(dim, channels)?;
+    for _ in 0..n {
+        let w: Vec<f64> = (0..channels).map(|_| rng.uniform(-0.5, 1.5)).collect();
+        let mean: Vec<f64> = (0..dim).map(|_| rng.uniform(-1.0, 1.0)).collect();
+        m.push(&w, &mean, &random_spd(rng, dim, lo, hi))?;
+    }
+    Ok(m)
+}
+
+/// A random kernel (a [`random_mixture`] with covariance scales in `[¼, 0.6)`) whose first `nx`
+/// of `nx + ny` coordinates are the output.
+pub fn random_kernel(rng: &mut Rng, n: usize, nx: usize, ny: usize, channels: usize) -> Result<Mixture> {
+    let mut m = random_mixture(rng, n, nx + ny, channels, 0.25, 0.6)?;
+    m.set_out_dim(Some(nx))?;
+    Ok(m)
+}

@@ -7,6 +7,7 @@ use serde::{Deserialize, Serialize};
 
 /// The tone curve applied before the loss.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
 pub enum Tone {
     /// Compare linear values.
     Linear,

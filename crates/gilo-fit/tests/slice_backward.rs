@@ -2,25 +2,12 @@
 //! for conditioning on every choice of coordinates in dims 2–4, and for marginals.
 
 use gilo_core::Mixture;
-use gilo_core::synthetic::Rng;
+use gilo_core::synthetic::{self, Rng};
 use gilo_fit::params::{MixtureGrad, Params};
 use gilo_fit::slice::{SliceSpec, slice_backward, slice_forward};
 
 fn random_mixture(rng: &mut Rng, n: usize, d: usize, c: usize) -> Mixture {
-    let mut m = Mixture::new(d, c).unwrap();
-    for _ in 0..n {
-        let mut l = vec![0.0; d * d];
-        for r in 0..d {
-            for k in 0..=r {
-                l[r * d + k] = if r == k { rng.uniform(0.4, 0.9) } else { rng.uniform(-0.3, 0.3) };
-            }
-        }
-        let cov: Vec<f64> = (0..d * d).map(|e| (0..d).map(|k| l[(e / d) * d + k] * l[(e % d) * d + k]).sum()).collect();
-        let w: Vec<f64> = (0..c).map(|_| rng.uniform(-1.0, 1.5)).collect();
-        let mean: Vec<f64> = (0..d).map(|_| rng.uniform(-0.5, 0.5)).collect();
-        m.push(&w, &mean, &cov).unwrap();
-    }
-    m
+    synthetic::random_mixture(rng, n, d, c, 0.2, 0.8).unwrap()
 }
 
 /// A scalar of the sliced mixture with random fixed upstream coefficients, and its gradient.

@@ -98,6 +98,7 @@ impl Frame {
 /// How a lobe is sampled at a pixel (and, for references, what a pixel's value means: the value
 /// at its centre, or its average over the pixel box).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
 #[serde(rename_all = "lowercase")]
 pub enum Filter {
     /// Point sampling at the pixel centre: `Σ w N(p; μ, Σ)`.

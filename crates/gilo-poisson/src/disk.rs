@@ -9,8 +9,8 @@
 //! kernel's peak near `r → 1` is absorbed by the change of variables, and adaptive
 //! Gauss–Legendre in `t` resolves what remains of `g`.
 
-use crate::quadrature;
 use gilo_core::Result;
+use gilo_core::quadrature;
 use gilo_image::Frame;
 use gilo_image::Image;
 use rayon::prelude::*;
@@ -33,7 +33,7 @@ pub fn closed_form(g: &dyn Fn(f64) -> f64, r: f64, theta: f64) -> f64 {
     }
     let c = (1.0 - r) / (1.0 + r);
     let z_of = |t: f64| (zeta + (c * (PI * (t - 0.5)).tan()).atan() / PI).rem_euclid(1.0);
-    quadrature::integrate(|t| g(z_of(t)), 0.0, 1.0, 8, 1e-10)
+    quadrature::integrate_adaptive(|t| g(z_of(t)), 0.0, 1.0, 8, 1e-10)
 }
 
 /// [`closed_form`] at the point `(x, y)`, with `r = |(x, y)|`, `θ = atan2(y, x)`.

@@ -23,7 +23,6 @@ pub mod disk;
 pub mod domain;
 pub mod inverse;
 pub mod kernel;
-mod quadrature;
 pub mod reference;
 mod shapes;
 pub mod solve;

@@ -8,7 +8,8 @@
 
 use crate::cpu::SimdLevel;
 use crate::lobe::{self, pixel_weight};
-use crate::render::{Backend, RenderOptions, render_mixture_report};
+use crate::options::{Backend, RenderOptions};
+use crate::render::render_mixture_report;
 use crate::{Cutoff, Filter};
 use gilo_core::{Mixture, Result};
 use rayon::prelude::*;

@@ -17,6 +17,7 @@ pub mod exp;
 pub mod gpu;
 pub mod grad;
 pub mod lobe;
+pub mod options;
 pub mod render;
 pub mod shaders;
 pub mod tiles;
@@ -25,6 +26,5 @@ pub use cutoff::Cutoff;
 /// The image, mask and pixel-grid types of the rasteriser's signatures (from gilo-image).
 pub use gilo_image::{Filter, Frame, Image, MaskImage};
 pub use grad::LobeGrads;
-pub use render::{
-    Backend, PatchMask, RenderOptions, RenderReport, Tuning, render_backward, render_mixture, render_mixture_report,
-};
+pub use options::{Backend, PatchMask, RenderOptions, Tuning};
+pub use render::{RenderReport, render_backward, render_mixture, render_mixture_report};

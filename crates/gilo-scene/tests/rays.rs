@@ -59,17 +59,25 @@ fn agree_with_brute_force(mesh: Mesh, rays: usize) {
     assert!(hits > rays.len() / 20, "too few rays hit the mesh to test anything: {hits}");
 }
 
+/// Rays per mesh: `GILO_BVH_RAYS` (the acceptance run uses 100000), else 10⁴, which keeps the
+/// brute-force side of the comparison within CI's budget.
+fn ray_count() -> usize {
+    let n = std::env::var("GILO_BVH_RAYS").ok().and_then(|v| v.parse().ok()).unwrap_or(10_000);
+    eprintln!("comparing {n} rays per mesh (GILO_BVH_RAYS)");
+    n
+}
+
 #[test]
 fn bunny_bvh_matches_brute_force() {
     if let Some(p) = common::shared_mesh("bunny.obj") {
-        agree_with_brute_force(Mesh::read(&p).unwrap(), 10_000);
+        agree_with_brute_force(Mesh::read(&p).unwrap(), ray_count());
     }
 }
 
 #[test]
 fn kitchen_bvh_matches_brute_force() {
     if let Some(p) = common::kitchen() {
-        agree_with_brute_force(Mesh::read(&p).unwrap(), 10_000);
+        agree_with_brute_force(Mesh::read(&p).unwrap(), ray_count());
     }
 }
 

@@ -1,10 +1,14 @@
-//! Shared helpers for the hybrid-operator and stochastic tests: random spectral operators at
-//! realistic scales (wavelengths in nm) and dense quadrature grids.
-#![allow(dead_code)]
+//! The core tests' helpers: probes and error measures for the closed-form tests (random mixtures
+//! and quadrature come from `gilo_core::synthetic` and `gilo_core::quadrature`), and random
+//! spectral operators at realistic scales (wavelengths in nm) with dense grids for the hybrid
+//! and stochastic tests.
+// Each test binary compiles this module and uses a subset of it and of its re-exports.
+#![allow(dead_code, unused_imports)]
 
 use gilo_core::Mixture;
 use gilo_core::hybrid::HybridOperator;
-pub use gilo_core::synthetic::Rng;
+pub use gilo_core::quadrature::integrate_box;
+pub use gilo_core::synthetic::{Rng, random_kernel, random_mixture, random_spd};
 
 /// A weight in `[lo, hi)` per channel; the caller's first lobe is made negative so that every
 /// mixture has mixed signs.
@@ -124,4 +128,38 @@ pub fn max_abs(v: &[f64]) -> f64 {
 /// `channels`.
 pub fn sampled(m: &Mixture, xs: &[f64], channels: usize) -> Vec<f64> {
     values(m, xs).iter().flat_map(|v| (0..channels).map(|c| ch(v, c)).collect::<Vec<_>>()).collect()
+}
+
+/// A box that holds essentially all the mass of every lobe of `m` on the coordinates `coords`.
+pub fn support_box(mixtures: &[(&Mixture, &[usize])], sigmas: f64) -> (Vec<f64>, Vec<f64>) {
+    let d = mixtures[0].1.len();
+    let mut lo = vec![f64::INFINITY; d];
+    let mut hi = vec![f64::NEG_INFINITY; d];
+    for (m, coords) in mixtures {
+        let n = m.dim();
+        for lobe in m.lobes() {
+            for (a, &c) in coords.iter().enumerate() {
+                let s = sigmas * lobe.cov[c * n + c].sqrt();
+                lo[a] = lo[a].min(lobe.mean[c] - s);
+                hi[a] = hi[a].max(lobe.mean[c] + s);
+            }
+        }
+    }
+    (lo, hi)
+}
+
+/// Evaluates channel `c` of `m` at `p`.
+pub fn value(m: &Mixture, p: &[f64], c: usize) -> f64 {
+    m.eval(p).unwrap()[c]
+}
+
+/// Max |a − b| relative to max |b| over the given points.
+pub fn max_rel_error(pairs: &[(f64, f64)]) -> f64 {
+    let scale = pairs.iter().fold(0.0f64, |s, (_, b)| s.max(b.abs())).max(1e-300);
+    pairs.iter().fold(0.0f64, |e, (a, b)| e.max((a - b).abs())) / scale
+}
+
+/// A few deterministic probe points in [-1.2, 1.2]^d.
+pub fn probe_points(rng: &mut Rng, n: usize, d: usize) -> Vec<Vec<f64>> {
+    (0..n).map(|_| (0..d).map(|_| rng.uniform(-1.2, 1.2)).collect()).collect()
 }

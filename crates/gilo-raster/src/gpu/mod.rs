@@ -11,7 +11,7 @@ pub use context::{Availability, GpuContext, context, gpu_error, gpu_required};
 use crate::cpu::ForwardStats;
 use crate::grad::LobeGrads;
 use crate::lobe::{Prepared, RasterLobe};
-use crate::render::Job;
+use crate::options::Job;
 use crate::tiles::{TILE, TileGrid, tile_rect};
 use forward::Budget;
 use gilo_core::{GiloError, Result};

@@ -3,7 +3,7 @@
 
 mod common;
 use common::*;
-use gilo::core::{CullPolicy, Mixture, ops};
+use gilo_core::{CullPolicy, Mixture, ops};
 
 const TOL: f64 = 1e-8;
 
@@ -25,8 +25,8 @@ fn apply_matches_quadrature() {
     for (s, (nx, ny)) in splits().into_iter().enumerate() {
         let mut rng = Rng::new(100 + s as u64);
         let n_k = if ny == 3 { 2 } else { 4 };
-        let kernel = random_kernel(&mut rng, n_k, nx, ny, 1);
-        let input = random_mixture(&mut rng, 2, ny, 1, 0.3, 0.6);
+        let kernel = random_kernel(&mut rng, n_k, nx, ny, 1).unwrap();
+        let input = random_mixture(&mut rng, 2, ny, 1, 0.3, 0.6).unwrap();
         let (u, stats) = ops::apply(&kernel, &input, &CullPolicy::NONE).unwrap();
         assert_eq!(u.len(), n_k * 2);
         assert_eq!(stats.pairs_kept, (n_k * 2) as u64);
@@ -52,8 +52,8 @@ fn apply_matches_quadrature() {
 fn compose_matches_quadrature() {
     for (s, (nx, ny, nz)) in [(1, 1, 1), (2, 1, 1), (1, 2, 1), (1, 1, 2), (2, 2, 2)].into_iter().enumerate() {
         let mut rng = Rng::new(200 + s as u64);
-        let k1 = random_kernel(&mut rng, 3, nx, ny, 1);
-        let k2 = random_kernel(&mut rng, 3, ny, nz, 1);
+        let k1 = random_kernel(&mut rng, 3, nx, ny, 1).unwrap();
+        let k2 = random_kernel(&mut rng, 3, ny, nz, 1).unwrap();
         let (k12, _) = ops::compose(&k1, &k2, &CullPolicy::NONE).unwrap();
         assert_eq!((k12.dim(), k12.out_dim()), (nx + nz, Some(nx)));
         let y1: Vec<usize> = (nx..nx + ny).collect();
@@ -79,7 +79,7 @@ fn compose_matches_quadrature() {
 fn marginal_matches_quadrature() {
     for (s, (nx, ny)) in splits().into_iter().enumerate() {
         let mut rng = Rng::new(300 + s as u64);
-        let kernel = random_kernel(&mut rng, 3, nx, ny, 2);
+        let kernel = random_kernel(&mut rng, 3, nx, ny, 2).unwrap();
         let keep: Vec<usize> = (0..nx).collect();
         let m = ops::marginal(&kernel, &keep).unwrap();
         let y: Vec<usize> = (nx..nx + ny).collect();
@@ -105,8 +105,8 @@ fn inner_product_matches_quadrature() {
     for d in 1..=4 {
         let mut rng = Rng::new(400 + d as u64);
         let (lo_s, hi_s) = if d == 4 { (0.4, 0.6) } else { (0.25, 0.6) };
-        let a = random_mixture(&mut rng, 2, d, 3, lo_s, hi_s);
-        let b = random_mixture(&mut rng, 2, d, 1, lo_s, hi_s);
+        let a = random_mixture(&mut rng, 2, d, 3, lo_s, hi_s).unwrap();
+        let b = random_mixture(&mut rng, 2, d, 1, lo_s, hi_s).unwrap();
         let got = ops::inner_product(&a, &b).unwrap();
         let all: Vec<usize> = (0..d).collect();
         let sigmas = if d == 4 { 7.5 } else { 9.0 };
@@ -133,7 +133,7 @@ fn inner_product_matches_quadrature() {
 fn condition_matches_direct_evaluation() {
     for (s, (nx, ny)) in splits().into_iter().enumerate() {
         let mut rng = Rng::new(500 + s as u64);
-        let kernel = random_kernel(&mut rng, 5, nx, ny, 1);
+        let kernel = random_kernel(&mut rng, 5, nx, ny, 1).unwrap();
         let y0: Vec<f64> = (0..ny).map(|_| rng.uniform(-1.0, 1.0)).collect();
         let slice = ops::condition(&kernel, &y0).unwrap();
         let pairs: Vec<(f64, f64)> = probe_points(&mut rng, 6, nx)
@@ -151,7 +151,7 @@ fn condition_matches_direct_evaluation() {
 fn condition_on_output_coordinates_matches_direct_evaluation() {
     // Slicing a 4D (x, y | s, t) kernel at a surface point (x, y), the PRT direction of fitting.
     let mut rng = Rng::new(550);
-    let kernel = random_kernel(&mut rng, 5, 2, 2, 3);
+    let kernel = random_kernel(&mut rng, 5, 2, 2, 3).unwrap();
     let at = [0.3, -0.2];
     let slice = ops::condition_on(&kernel, &[0, 1], &at).unwrap();
     assert_eq!((slice.dim(), slice.out_dim()), (2, None));
@@ -167,8 +167,8 @@ fn condition_on_output_coordinates_matches_direct_evaluation() {
 fn product_and_partial_product_match_pointwise() {
     for d in 1..=4 {
         let mut rng = Rng::new(600 + d as u64);
-        let a = random_mixture(&mut rng, 3, d, 2, 0.2, 0.8);
-        let b = random_mixture(&mut rng, 2, d, 1, 0.2, 0.8);
+        let a = random_mixture(&mut rng, 3, d, 2, 0.2, 0.8).unwrap();
+        let b = random_mixture(&mut rng, 2, d, 1, 0.2, 0.8).unwrap();
         let p = ops::product(&a, &b).unwrap();
         let mut pairs = Vec::new();
         for z in probe_points(&mut rng, 5, d) {
@@ -180,8 +180,8 @@ fn product_and_partial_product_match_pointwise() {
     }
     for (d, coords) in [(2, vec![0]), (2, vec![1]), (3, vec![2, 0]), (4, vec![1, 3])] {
         let mut rng = Rng::new(700 + d as u64);
-        let a = random_mixture(&mut rng, 3, d, 1, 0.2, 0.8);
-        let b = random_mixture(&mut rng, 2, coords.len(), 1, 0.2, 0.8);
+        let a = random_mixture(&mut rng, 3, d, 1, 0.2, 0.8).unwrap();
+        let b = random_mixture(&mut rng, 2, coords.len(), 1, 0.2, 0.8).unwrap();
         let p = ops::partial_product(&a, &coords, &b).unwrap();
         let mut pairs = Vec::new();
         for z in probe_points(&mut rng, 5, d) {
@@ -195,11 +195,11 @@ fn product_and_partial_product_match_pointwise() {
 #[test]
 fn multichannel_weights_broadcast() {
     let mut rng = Rng::new(800);
-    let kernel = random_kernel(&mut rng, 3, 2, 1, 3);
-    let input = random_mixture(&mut rng, 2, 1, 1, 0.3, 0.6);
+    let kernel = random_kernel(&mut rng, 3, 2, 1, 3).unwrap();
+    let input = random_mixture(&mut rng, 2, 1, 1, 0.3, 0.6).unwrap();
     let (u, _) = ops::apply(&kernel, &input, &CullPolicy::NONE).unwrap();
     assert_eq!(u.channels(), 3);
-    let three = random_mixture(&mut rng, 2, 1, 2, 0.3, 0.6);
+    let three = random_mixture(&mut rng, 2, 1, 2, 0.3, 0.6).unwrap();
     assert!(ops::apply(&kernel, &three, &CullPolicy::NONE).is_err());
     let _ = Mixture::new(1, 1).unwrap();
 }

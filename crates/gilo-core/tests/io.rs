@@ -2,8 +2,8 @@
 
 mod common;
 use common::*;
-use gilo::core::io::{MixtureWriter, read_mixture, write_mixture};
-use gilo::core::{GiloError, Mixture};
+use gilo_core::io::{MixtureWriter, read_mixture, write_mixture};
+use gilo_core::{GiloError, Mixture};
 
 fn temp_dir(tag: &str) -> std::path::PathBuf {
     let d = std::env::temp_dir().join(format!("gilo-io-{tag}-{}", std::process::id()));
@@ -15,11 +15,11 @@ fn temp_dir(tag: &str) -> std::path::PathBuf {
 fn round_trips_are_exact_in_both_formats() {
     let dir = temp_dir("rt");
     let mut rng = Rng::new(31);
-    let mut kernel = random_kernel(&mut rng, 20, 2, 2, 3);
+    let mut kernel = random_kernel(&mut rng, 20, 2, 2, 3).unwrap();
     kernel.weights_mut()[0] = 1.0 / 3.0;
     kernel.weights_mut()[1] = -1e-300;
     kernel.meta.insert("provenance".into(), serde_json::json!({"seed": 31}));
-    let plain = random_mixture(&mut rng, 5, 1, 1, 0.1, 0.2);
+    let plain = random_mixture(&mut rng, 5, 1, 1, 0.1, 0.2).unwrap();
     for m in [&kernel, &plain, &Mixture::new(3, 2).unwrap()] {
         for ext in ["json", "safetensors"] {
             let path = dir.join(format!("m.{ext}"));

@@ -3,7 +3,7 @@
 
 mod common;
 use common::*;
-use gilo::core::{CullPolicy, Mixture, ops};
+use gilo_core::{CullPolicy, Mixture, ops};
 
 /// A 3D kernel (x: 2, y: 1) whose lobes spread along y, and a 1D input of narrow lobes.
 fn spread_problem(rng: &mut Rng, n_kernel: usize, n_input: usize) -> (Mixture, Mixture) {
@@ -130,9 +130,9 @@ fn results_are_bitwise_deterministic() {
 
 #[test]
 fn engine_matches_the_plain_reference_loop() {
-    let (k, g) = gilo::core::synthetic::apply_bench_case(2, 2, 50, 20, 3).unwrap();
+    let (k, g) = gilo_core::synthetic::apply_bench_case(2, 2, 50, 20, 3).unwrap();
     let fast = ops::apply(&k, &g, &CullPolicy::NONE).unwrap().0;
-    let slow = gilo::core::reference::apply_naive(&k, &g).unwrap();
+    let slow = gilo_core::reference::apply_naive(&k, &g).unwrap();
     assert_eq!(fast.len(), slow.len());
     for i in 0..fast.len() {
         let (a, b) = (fast.lobe(i), slow.lobe(i));

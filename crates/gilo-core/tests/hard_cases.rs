@@ -4,7 +4,7 @@
 
 mod common;
 use common::*;
-use gilo::core::{CullPolicy, GiloError, Mixture, ops};
+use gilo_core::{CullPolicy, GiloError, Mixture, ops};
 
 const HARD_TOL: f64 = 1e-5;
 
@@ -78,7 +78,7 @@ fn scales_from_1e_minus_4_to_1e4_in_one_mixture() {
 #[test]
 fn near_delta_input_matches_conditioning() {
     let mut rng = Rng::new(9);
-    let k = random_kernel(&mut rng, 4, 1, 1, 1);
+    let k = random_kernel(&mut rng, 4, 1, 1, 1).unwrap();
     let delta = single(1.0, &[0.2], &[1e-14]);
     let u = ops::apply(&k, &delta, &CullPolicy::NONE).unwrap().0;
     let slice = ops::condition(&k, &[0.2]).unwrap();
@@ -125,10 +125,10 @@ fn negative_weights_and_cancellation() {
 #[test]
 fn empty_mixtures_give_empty_results() {
     let mut rng = Rng::new(10);
-    let k = random_kernel(&mut rng, 3, 2, 1, 1);
+    let k = random_kernel(&mut rng, 3, 2, 1, 1).unwrap();
     let empty_input = Mixture::new(1, 1).unwrap();
     let empty_kernel = Mixture::new_kernel(3, 2, 1).unwrap();
-    let g = random_mixture(&mut rng, 2, 1, 1, 0.2, 0.5);
+    let g = random_mixture(&mut rng, 2, 1, 1, 0.2, 0.5).unwrap();
     let none = CullPolicy::NONE;
     assert!(ops::apply(&k, &empty_input, &none).unwrap().0.is_empty());
     let (u, stats) = ops::apply(&empty_kernel, &g, &CullPolicy { mass_eps: Some(1e-6), sigma_k: Some(3.0) }).unwrap();

@@ -3,7 +3,7 @@
 
 mod common;
 use common::*;
-use gilo::core::{CullPolicy, Mixture, ops};
+use gilo_core::{CullPolicy, Mixture, ops};
 
 fn close_at_points(a: &Mixture, b: &Mixture, points: &[Vec<f64>], tol: f64, what: &str) {
     let pairs: Vec<(f64, f64)> =
@@ -15,9 +15,9 @@ fn close_at_points(a: &Mixture, b: &Mixture, points: &[Vec<f64>], tol: f64, what
 #[test]
 fn apply_of_composition_equals_sequential_apply() {
     let mut rng = Rng::new(1);
-    let k1 = random_kernel(&mut rng, 4, 2, 1, 1);
-    let k2 = random_kernel(&mut rng, 5, 1, 2, 3);
-    let g = random_mixture(&mut rng, 3, 2, 1, 0.2, 0.6);
+    let k1 = random_kernel(&mut rng, 4, 2, 1, 1).unwrap();
+    let k2 = random_kernel(&mut rng, 5, 1, 2, 3).unwrap();
+    let g = random_mixture(&mut rng, 3, 2, 1, 0.2, 0.6).unwrap();
     let none = CullPolicy::NONE;
     let (k12, _) = ops::compose(&k1, &k2, &none).unwrap();
     let (direct, _) = ops::apply(&k12, &g, &none).unwrap();
@@ -30,9 +30,9 @@ fn apply_of_composition_equals_sequential_apply() {
 #[test]
 fn composition_is_associative() {
     let mut rng = Rng::new(2);
-    let k1 = random_kernel(&mut rng, 3, 1, 2, 1);
-    let k2 = random_kernel(&mut rng, 3, 2, 1, 1);
-    let k3 = random_kernel(&mut rng, 3, 1, 1, 1);
+    let k1 = random_kernel(&mut rng, 3, 1, 2, 1).unwrap();
+    let k2 = random_kernel(&mut rng, 3, 2, 1, 1).unwrap();
+    let k3 = random_kernel(&mut rng, 3, 1, 1, 1).unwrap();
     let none = CullPolicy::NONE;
     let left = ops::compose(&ops::compose(&k1, &k2, &none).unwrap().0, &k3, &none).unwrap().0;
     let right = ops::compose(&k1, &ops::compose(&k2, &k3, &none).unwrap().0, &none).unwrap().0;
@@ -43,9 +43,9 @@ fn composition_is_associative() {
 #[test]
 fn apply_is_linear_in_the_input() {
     let mut rng = Rng::new(3);
-    let k = random_kernel(&mut rng, 6, 2, 2, 1);
-    let g1 = random_mixture(&mut rng, 2, 2, 1, 0.2, 0.6);
-    let g2 = random_mixture(&mut rng, 3, 2, 1, 0.2, 0.6);
+    let k = random_kernel(&mut rng, 6, 2, 2, 1).unwrap();
+    let g1 = random_mixture(&mut rng, 2, 2, 1, 0.2, 0.6).unwrap();
+    let g2 = random_mixture(&mut rng, 3, 2, 1, 0.2, 0.6).unwrap();
     let (a, b) = (1.7, -0.6);
     let scaled = |g: &Mixture, s: f64| {
         let mut g = g.clone();
@@ -64,7 +64,7 @@ fn apply_is_linear_in_the_input() {
 #[test]
 fn conditioning_is_the_limit_of_a_narrowing_input() {
     let mut rng = Rng::new(4);
-    let k = random_kernel(&mut rng, 5, 2, 1, 1);
+    let k = random_kernel(&mut rng, 5, 2, 1, 1).unwrap();
     let y0 = 0.37;
     let slice = ops::condition(&k, &[y0]).unwrap();
     let points = probe_points(&mut rng, 10, 2);
