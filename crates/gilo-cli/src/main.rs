@@ -14,6 +14,7 @@ mod mix;
 mod poisson;
 mod poisson_demo;
 mod render;
+mod scene;
 mod spectral;
 
 use clap::{Parser, Subcommand};
@@ -42,6 +43,9 @@ enum Command {
     /// Fluorescent spectral materials: fitted spectra, hybrid operators, closed-form colours.
     #[command(subcommand)]
     Spectral(spectral::SpectralCommand),
+    /// Meshes for the PRT and spectral pipelines: lightmap atlases and the CPU reference render.
+    #[command(subcommand)]
+    Scene(scene::SceneCommand),
     /// Measured speed summaries (ratios within one run).
     #[command(subcommand)]
     Bench(BenchCommand),
@@ -69,6 +73,7 @@ fn run(cli: Cli) -> Result<(), GiloError> {
         Command::Fit(cmd) => fit::run(cmd),
         Command::Poisson(cmd) => poisson::run(cmd),
         Command::Spectral(cmd) => spectral::run(cmd),
+        Command::Scene(cmd) => scene::run(cmd),
         Command::Bench(BenchCommand::Core(a)) => bench_core::run(a),
         Command::Bench(BenchCommand::Fit(a)) => bench_fit::run(a),
         Command::Bench(BenchCommand::Raster(a)) => bench_raster::run(a),

@@ -3,9 +3,9 @@
 //!
 //! Every loader gives one [`Mesh`]: vertices in file order (for OBJ, object by object with the
 //! positions, normals and UVs of one vertex sharing one index), triangles, the diffuse albedo of
-//! each vertex's material where the file has one, and smooth normals generated where it has none.
-//! A mesh is validated before it is returned: finite positions, indices in range, at least one
-//! triangle. Errors name the file.
+//! each vertex where the file has one (OBJ vertex colours `v x y z r g b`, else the vertex's
+//! material), and smooth normals generated where it has none. A mesh is validated before it is
+//! returned: finite positions, indices in range, at least one triangle. Errors name the file.
 
 use gilo_core::{GiloError, Result};
 use glam::{Mat3, Mat4, Vec3};
@@ -21,7 +21,7 @@ pub struct Mesh {
     pub normals: Vec<[f32; 3]>,
     /// Vertex texture coordinates, when the file has them for every vertex.
     pub uvs: Option<Vec<[f32; 2]>>,
-    /// Diffuse albedo per vertex (linear RGB), when the file's materials give one.
+    /// Diffuse albedo per vertex (linear RGB), when the file's vertex colours or materials give one.
     pub albedo: Option<Vec<[f32; 3]>>,
     /// Triangles as vertex indices.
     pub triangles: Vec<[u32; 3]>,
@@ -45,7 +45,8 @@ impl Mesh {
         mesh.map_err(|e| e.in_file(path))
     }
 
-    /// Checks finite positions, normals and UVs, indices in range, and at least one triangle.
+    /// Checks finite positions, normals, UVs and albedo, indices in range, and at least one
+    /// triangle.
     pub fn validate(&self) -> Result<()> {
         if self.triangles.is_empty() {
             return Err(GiloError::Format("the mesh has no triangles".into()));
@@ -61,8 +62,9 @@ impl Mesh {
             return Err(GiloError::Format("per-vertex attributes differ in length from the positions".into()));
         }
         let finite = |v: &[f32]| v.iter().all(|x| x.is_finite());
-        if !self.normals.iter().all(|v| finite(v)) || !self.uvs.iter().flatten().all(|v| finite(v)) {
-            return Err(GiloError::NonFinite("a normal or texture coordinate is not finite".into()));
+        let finite_normals_uvs = self.normals.iter().all(|v| finite(v)) && self.uvs.iter().flatten().all(|v| finite(v));
+        if !finite_normals_uvs || !self.albedo.iter().flatten().all(|v| finite(v)) {
+            return Err(GiloError::NonFinite("a normal, texture coordinate or albedo is not finite".into()));
         }
         if let Some((t, tri)) = self.triangles.iter().enumerate().find(|(_, t)| t.iter().any(|&i| i as usize >= n)) {
             return Err(GiloError::Format(format!("triangle {t} indexes vertex {tri:?} of {n}")));
@@ -177,7 +179,11 @@ fn parse_obj(bytes: &[u8], base: &Path) -> Result<Mesh> {
         let triples = |v: &[f32]| v.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect::<Vec<_>>();
         let normals = if m.normals.len() == 3 * n { triples(&m.normals) } else { Vec::new() };
         had_normals &= normals.len() == n;
-        let albedo = m.material_id.and_then(|k| materials.get(k)).and_then(|mat| mat.diffuse).map(|kd| vec![kd; n]);
+        let albedo = if m.vertex_color.len() == 3 * n {
+            Some(triples(&m.vertex_color))
+        } else {
+            m.material_id.and_then(|k| materials.get(k)).and_then(|mat| mat.diffuse).map(|kd| vec![kd; n])
+        };
         let part = Mesh {
             positions: triples(&m.positions),
             normals,

@@ -1,5 +1,8 @@
 //! Paths of the real meshes the tests use.
 
+// Each test binary compiles this module and uses a subset of it.
+#![allow(dead_code)]
+
 use std::path::PathBuf;
 
 /// A mesh from the shared data folder beside the checkout, if present.
