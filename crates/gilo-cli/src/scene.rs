@@ -85,18 +85,15 @@ fn parse_camera(text: &str) -> Result<Camera, GiloError> {
         .map_err(|e| GiloError::InvalidArgument(format!("--camera \"{text}\": {e}")))
 }
 
-/// Reads a lightmap as RGB: one channel is grey, four drop alpha; every texel finite.
+/// Reads a lightmap as RGB: one channel is grey, four drop alpha.
 fn read_lightmap(path: &Path) -> Result<Image, GiloError> {
     let img = Image::read(path)?;
     let rgb: Vec<f32> = match img.channels {
         1 => img.data.iter().flat_map(|&y| [y; 3]).collect(),
-        3 => img.data.clone(),
+        3 => img.data,
         4 => img.data.chunks_exact(4).flat_map(|p| [p[0], p[1], p[2]]).collect(),
         c => return Err(GiloError::Format(format!("a lightmap needs 1, 3 or 4 channels, not {c}")).in_file(path)),
     };
-    if !rgb.iter().all(|x| x.is_finite()) {
-        return Err(GiloError::NonFinite("a lightmap texel is not finite".into()).in_file(path));
-    }
     Image::from_data(img.width, img.height, 3, rgb).map_err(|e| e.in_file(path))
 }
 
@@ -115,7 +112,11 @@ fn render(a: RenderArgs) -> Result<(), GiloError> {
         Some(c) => c,
         None => Camera::framing(mesh.bounds(), width, height).map_err(|e| e.in_file(&a.mesh))?,
     };
-    let lightmap = a.lightmap.as_deref().map(read_lightmap).transpose()?;
+    let texels = a.lightmap.as_deref().map(read_lightmap).transpose()?;
+    let lightmap = match (&texels, &a.lightmap) {
+        (Some(img), Some(path)) => Some(Lightmap::new(img.width, img.height, &img.data).map_err(|e| e.in_file(path))?),
+        _ => None,
+    };
     if lightmap.is_some() && mesh.uvs.is_none() {
         return Err(GiloError::Format(
             "the mesh has no texture coordinates for the lightmap (run gilo scene atlas first)".into(),
@@ -123,8 +124,8 @@ fn render(a: RenderArgs) -> Result<(), GiloError> {
         .in_file(&a.mesh));
     }
     let colours;
-    let shading = match &lightmap {
-        Some(img) => Shading::Lightmap(Lightmap { width: img.width, height: img.height, rgb: &img.data }),
+    let shading = match lightmap {
+        Some(map) => Shading::Lightmap(map),
         None => {
             colours = headlight_colours(&mesh, camera.eye);
             Shading::VertexColours(&colours)

@@ -20,15 +20,23 @@ use rayon::prelude::*;
 /// `((i + ½)/W, (j + ½)/H)` in UV (the [`crate::uv_raster`] convention).
 #[derive(Debug, Clone, Copy)]
 pub struct Lightmap<'a> {
-    /// Width W in texels.
-    pub width: u32,
-    /// Height H in texels.
-    pub height: u32,
-    /// `3 W H` samples.
-    pub rgb: &'a [f32],
+    width: u32,
+    height: u32,
+    rgb: &'a [f32],
 }
 
-impl Lightmap<'_> {
+impl<'a> Lightmap<'a> {
+    /// A `width × height` lightmap over `3 W H` finite samples (an error otherwise).
+    pub fn new(width: u32, height: u32, rgb: &'a [f32]) -> Result<Self> {
+        if width == 0 || height == 0 || rgb.len() != 3 * width as usize * height as usize {
+            return Err(GiloError::Dimension(format!("a {width}x{height} RGB lightmap with {} samples", rgb.len())));
+        }
+        if !rgb.iter().all(|x| x.is_finite()) {
+            return Err(GiloError::NonFinite("a lightmap texel is not finite".into()));
+        }
+        Ok(Lightmap { width, height, rgb })
+    }
+
     /// The bilinear lookup at `(u, v)`: the four texels around `(uW − ½, vH − ½)`, weighted by
     /// their distance, indices clamped to the edge.
     pub fn bilinear(&self, uv: [f32; 2]) -> [f32; 3] {
@@ -86,7 +94,7 @@ const BAND_ROWS: u32 = 8;
 
 /// Renders `mesh` through `camera` into a `width × height` image; `background` fills the
 /// pixels no triangle covers. Errors when the shading does not fit the mesh (a colour per
-/// vertex, or UVs and a lightmap of `3 W H` samples) or the image size is zero.
+/// vertex, or UVs for a lightmap) or the image size is zero.
 pub fn render(
     mesh: &Mesh,
     camera: &Camera,
@@ -210,14 +218,8 @@ fn check_shading(mesh: &Mesh, shading: &Shading<'_>) -> Result<()> {
         Shading::Lightmap(_) if mesh.uvs.is_none() => {
             Err(GiloError::Format("the mesh has no texture coordinates for a lightmap (make an atlas first)".into()))
         }
-        Shading::Lightmap(m) if m.width == 0 || m.height == 0 || m.rgb.len() != 3 * (m.width * m.height) as usize => {
-            Err(GiloError::Dimension(format!("a {}x{} lightmap with {} samples", m.width, m.height, m.rgb.len())))
-        }
         Shading::VertexColours(c) if !c.iter().flatten().all(|x| x.is_finite()) => {
             Err(GiloError::NonFinite("a vertex colour is not finite".into()))
-        }
-        Shading::Lightmap(m) if !m.rgb.iter().all(|x| x.is_finite()) => {
-            Err(GiloError::NonFinite("a lightmap texel is not finite".into()))
         }
         _ => Ok(()),
     }

@@ -70,8 +70,19 @@ impl UvRaster {
     }
 
     /// Interpolates per-vertex values into the texels (`Σ b_k f(v_k)`; zero where empty).
-    pub fn interpolate<const C: usize>(&self, triangles: &[[u32; 3]], values: &[[f32; C]]) -> Vec<[f32; C]> {
-        self.triangle
+    /// `triangles` are the rasterised ones; an error when they or `values` do not fit.
+    pub fn interpolate<const C: usize>(&self, triangles: &[[u32; 3]], values: &[[f32; C]]) -> Result<Vec<[f32; C]>> {
+        let fits =
+            |t: &u32| triangles.get(*t as usize).is_some_and(|tri| tri.iter().all(|&v| (v as usize) < values.len()));
+        if !self.triangle.iter().flatten().all(fits) {
+            return Err(GiloError::Dimension(format!(
+                "{} triangles and {} vertex values do not fit the rasterised mesh",
+                triangles.len(),
+                values.len()
+            )));
+        }
+        Ok(self
+            .triangle
             .iter()
             .zip(&self.barycentric)
             .map(|(t, b)| {
@@ -79,28 +90,36 @@ impl UvRaster {
                 let tri = triangles[*t as usize];
                 std::array::from_fn(|c| (0..3).map(|k| b[k] * values[tri[k] as usize][c]).sum())
             })
-            .collect()
+            .collect())
     }
 
     /// The world position of each texel's centre (zero where empty).
-    pub fn positions(&self, mesh: &Mesh) -> Vec<[f32; 3]> {
+    pub fn positions(&self, mesh: &Mesh) -> Result<Vec<[f32; 3]>> {
         self.interpolate(&mesh.triangles, &mesh.positions)
     }
 
     /// The unit shading normal at each texel's centre (zero where empty).
-    pub fn normals(&self, mesh: &Mesh) -> Vec<[f32; 3]> {
-        let mut n = self.interpolate(&mesh.triangles, &mesh.normals);
+    pub fn normals(&self, mesh: &Mesh) -> Result<Vec<[f32; 3]>> {
+        let mut n = self.interpolate(&mesh.triangles, &mesh.normals)?;
         for (v, t) in n.iter_mut().zip(&self.triangle) {
             if t.is_some() {
                 *v = Vec3::from(*v).normalize_or(Vec3::Y).to_array();
             }
         }
-        n
+        Ok(n)
     }
 
-    /// The chart of each covered texel, from one chart id per triangle.
-    pub fn chart_mask(&self, charts: &[u32]) -> Vec<Option<u32>> {
-        self.triangle.iter().map(|t| t.and_then(|t| charts.get(t as usize).copied())).collect()
+    /// The chart of each covered texel, from one chart id per rasterised triangle.
+    pub fn chart_mask(&self, charts: &[u32]) -> Result<Vec<Option<u32>>> {
+        self.triangle
+            .iter()
+            .map(|t| match t {
+                None => Ok(None),
+                Some(t) => charts.get(*t as usize).map(|&c| Some(c)).ok_or_else(|| {
+                    GiloError::Dimension(format!("{} chart ids for the rasterised triangles", charts.len()))
+                }),
+            })
+            .collect()
     }
 }
 
@@ -108,8 +127,22 @@ impl UvRaster {
 /// filled 8-neighbours takes the chart that most of them belong to (ties: the lower chart id)
 /// and the mean of that chart's neighbouring values. Filled texels are never changed, so a
 /// bilinear lookup inside a chart reads only that chart's values. `values` and `mask` are
-/// row-major `width × height`; `mask` gains the dilated texels.
-pub fn dilate<const C: usize>(values: &mut [[f32; C]], mask: &mut [Option<u32>], width: u32, height: u32, steps: u32) {
+/// row-major `width × height` (an error otherwise); `mask` gains the dilated texels.
+pub fn dilate<const C: usize>(
+    values: &mut [[f32; C]],
+    mask: &mut [Option<u32>],
+    width: u32,
+    height: u32,
+    steps: u32,
+) -> Result<()> {
+    let texels = width as usize * height as usize;
+    if values.len() != texels || mask.len() != texels {
+        return Err(GiloError::Dimension(format!(
+            "{} values and {} mask entries for {width}x{height} texels",
+            values.len(),
+            mask.len()
+        )));
+    }
     let (w, h) = (width as i64, height as i64);
     for _ in 0..steps {
         let before = mask.to_vec();
@@ -137,6 +170,7 @@ pub fn dilate<const C: usize>(values: &mut [[f32; C]], mask: &mut [Option<u32>],
             break;
         }
     }
+    Ok(())
 }
 
 /// The chart most of `neighbours` belong to, the lower id on a tie.

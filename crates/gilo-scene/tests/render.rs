@@ -104,10 +104,11 @@ fn renders_are_bit_identical_on_any_thread_count_and_lightmaps_match_vertex_colo
     assert!(seen > (w * h) as usize / 10, "the default camera frames the mesh: {seen} pixels");
     // Bake the colours into the atlas, dilate, and render through the lightmap.
     let r = UvRaster::new(atlas.uvs(), &mesh.triangles, 512, 512).unwrap();
-    let mut texels = r.interpolate(&mesh.triangles, &colours);
-    let mut mask = r.chart_mask(&atlas.charts);
-    dilate(&mut texels, &mut mask, 512, 512, ATLAS_PADDING);
-    let map = Lightmap { width: 512, height: 512, rgb: texels.as_flattened() };
+    let mut texels = r.interpolate(&mesh.triangles, &colours).unwrap();
+    let mut mask = r.chart_mask(&atlas.charts).unwrap();
+    dilate(&mut texels, &mut mask, 512, 512, ATLAS_PADDING).unwrap();
+    let map = Lightmap::new(512, 512, texels.as_flattened()).unwrap();
+    assert!(Lightmap::new(512, 511, texels.as_flattened()).is_err());
     let lit = draw(2, Shading::Lightmap(map));
     assert_eq!(lit.depth, one.depth);
     let diff: f64 = lit.rgb.iter().zip(&one.rgb).map(|(a, b)| (a - b).abs() as f64).sum::<f64>() / (3 * seen) as f64;

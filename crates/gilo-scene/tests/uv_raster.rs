@@ -42,7 +42,7 @@ fn a_quad_covers_exactly_the_texels_whose_centres_it_contains() {
     }
     // Positions interpolate to the texel centres (position = (u, v, 0)).
     let r = UvRaster::new(whole.uvs.as_ref().unwrap(), &whole.triangles, 8, 8).unwrap();
-    let p = r.positions(&whole);
+    let p = r.positions(&whole).unwrap();
     for j in 0..8u32 {
         for i in 0..8u32 {
             let c = texel_centre(i, j, 8, 8);
@@ -50,8 +50,8 @@ fn a_quad_covers_exactly_the_texels_whose_centres_it_contains() {
             assert!((q[0] as f64 - c[0]).abs() < 1e-6 && (q[1] as f64 - c[1]).abs() < 1e-6, "{q:?} vs {c:?}");
         }
     }
-    assert!(r.normals(&whole).iter().all(|n| *n == [0.0, 0.0, 1.0]));
-    assert_eq!(r.chart_mask(&[7, 7]), vec![Some(7); 64]);
+    assert!(r.normals(&whole).unwrap().iter().all(|n| *n == [0.0, 0.0, 1.0]));
+    assert_eq!(r.chart_mask(&[7, 7]).unwrap(), vec![Some(7); 64]);
 }
 
 fn bunny_atlas() -> Option<Atlas> {
@@ -65,7 +65,7 @@ fn interpolation_is_exact_for_a_function_linear_in_uv() {
     let f = |uv: [f64; 2]| 2.0 * uv[0] - 3.0 * uv[1] + 0.5;
     let values: Vec<[f32; 1]> = atlas.uvs().iter().map(|uv| [f([uv[0] as f64, uv[1] as f64]) as f32]).collect();
     let r = UvRaster::new(atlas.uvs(), &atlas.mesh.triangles, 256, 256).unwrap();
-    let lightmap = r.interpolate(&atlas.mesh.triangles, &values);
+    let lightmap = r.interpolate(&atlas.mesh.triangles, &values).unwrap();
     let mut covered = 0;
     for (k, t) in r.triangle.iter().enumerate() {
         if t.is_some() {
@@ -84,11 +84,11 @@ fn dilation_fills_the_padding_never_overwrites_and_does_not_bleed() {
     let Some(atlas) = bunny_atlas() else { return };
     let n = 256u32;
     let r = UvRaster::new(atlas.uvs(), &atlas.mesh.triangles, n, n).unwrap();
-    let covered = r.chart_mask(&atlas.charts);
+    let covered = r.chart_mask(&atlas.charts).unwrap();
     // Each texel carries its chart's id as its value, so any bleeding shows as a wrong value.
     let mut values: Vec<[f32; 3]> = covered.iter().map(|c| [c.map_or(-1.0, |c| c as f32); 3]).collect();
     let mut mask = covered.clone();
-    dilate(&mut values, &mut mask, n, n, ATLAS_PADDING);
+    dilate(&mut values, &mut mask, n, n, ATLAS_PADDING).unwrap();
     let mut filled = 0;
     for k in 0..covered.len() {
         if let Some(c) = covered[k] {
@@ -114,7 +114,7 @@ fn dilation_fills_the_padding_never_overwrites_and_does_not_bleed() {
     assert!(filled > 0);
     // Bilinear lookups at random points of random triangles read only their own chart.
     let rgb: Vec<f32> = values.as_flattened().to_vec();
-    let map = Lightmap { width: n, height: n, rgb: &rgb };
+    let map = Lightmap::new(n, n, &rgb).unwrap();
     let mut rng = Rng::new(5);
     for _ in 0..20_000 {
         let t = rng.below(atlas.mesh.triangles.len());
