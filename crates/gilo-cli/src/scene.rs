@@ -4,14 +4,14 @@
 use crate::args::{parse_list, parse_size};
 use clap::{Args, Subcommand};
 use gilo_core::GiloError;
-use gilo_raster::image::Image;
+use gilo_image::Image;
 use gilo_scene::Mesh;
 use gilo_scene::atlas::{Atlas, AtlasSource};
 use gilo_scene::camera::{Camera, DEFAULT_FOV_Y_DEG};
 use gilo_scene::obj_write::write_obj;
 use gilo_scene::render::{Lightmap, Shading, headlight_colours, render as scene_render};
 use serde_json::json;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::time::Instant;
 
 /// The `gilo scene` subcommands.
@@ -85,18 +85,6 @@ fn parse_camera(text: &str) -> Result<Camera, GiloError> {
         .map_err(|e| GiloError::InvalidArgument(format!("--camera \"{text}\": {e}")))
 }
 
-/// Reads a lightmap as RGB: one channel is grey, four drop alpha.
-fn read_lightmap(path: &Path) -> Result<Image, GiloError> {
-    let img = Image::read(path)?;
-    let rgb: Vec<f32> = match img.channels {
-        1 => img.data.iter().flat_map(|&y| [y; 3]).collect(),
-        3 => img.data,
-        4 => img.data.chunks_exact(4).flat_map(|p| [p[0], p[1], p[2]]).collect(),
-        c => return Err(GiloError::Format(format!("a lightmap needs 1, 3 or 4 channels, not {c}")).in_file(path)),
-    };
-    Image::from_data(img.width, img.height, 3, rgb).map_err(|e| e.in_file(path))
-}
-
 fn render(a: RenderArgs) -> Result<(), GiloError> {
     let ext = a.output.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase);
     if !matches!(ext.as_deref(), Some("exr" | "png")) {
@@ -112,9 +100,9 @@ fn render(a: RenderArgs) -> Result<(), GiloError> {
         Some(c) => c,
         None => Camera::framing(mesh.bounds(), width, height).map_err(|e| e.in_file(&a.mesh))?,
     };
-    let texels = a.lightmap.as_deref().map(read_lightmap).transpose()?;
+    let texels = a.lightmap.as_deref().map(Image::read).transpose()?;
     let lightmap = match (&texels, &a.lightmap) {
-        (Some(img), Some(path)) => Some(Lightmap::new(img.width, img.height, &img.data).map_err(|e| e.in_file(path))?),
+        (Some(img), Some(path)) => Some(Lightmap::new(img).map_err(|e| e.in_file(path))?),
         _ => None,
     };
     if lightmap.is_some() && mesh.uvs.is_none() {
@@ -135,7 +123,7 @@ fn render(a: RenderArgs) -> Result<(), GiloError> {
     let rendered = scene_render(&mesh, &camera, width, height, shading, [0.0; 3]).map_err(|e| e.in_file(&a.mesh))?;
     let seconds = start.elapsed().as_secs_f64();
     let covered = rendered.depth.iter().filter(|d| d.is_finite()).count();
-    Image::from_data(width, height, 3, rendered.rgb)?.write(&a.output)?;
+    rendered.image.write(&a.output)?;
     let row = json!({
         "mesh": a.mesh.display().to_string(),
         "output": a.output.display().to_string(),

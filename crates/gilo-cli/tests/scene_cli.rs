@@ -3,7 +3,7 @@
 
 mod common;
 use common::{assert_rejected, dir, gilo, json};
-use gilo_raster::image::Image;
+use gilo_image::Image;
 
 #[test]
 fn bench_scene_reports_rays_per_second_and_rejects_bad_meshes() {

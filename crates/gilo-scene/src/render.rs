@@ -1,6 +1,6 @@
 //! A z-buffered CPU triangle rasteriser (the reference renderer): a mesh seen through a
 //! [`Camera`], shaded with per-vertex colours or a per-texel lightmap looked up bilinearly at
-//! the atlas UVs, into a linear RGB f32 buffer.
+//! the atlas UVs, into a linear RGB f32 [`Image`].
 //!
 //! Each pixel is sampled once at its centre (the camera's pixel convention). Triangles are
 //! two-sided, clipped against the near plane `z = near` in camera space, and interpolated
@@ -13,40 +13,45 @@ use crate::camera::Camera;
 use crate::mesh::{DEFAULT_ALBEDO, Mesh};
 use crate::tri2d::{bounds, centre_range, covering_weights};
 use gilo_core::{GiloError, Result};
+use gilo_image::Image;
 use glam::Vec3;
 use rayon::prelude::*;
 
-/// A linear RGB lightmap, row-major, `rgb[3 (j W + i) + c]`, texel (i, j) centred at
-/// `((i + ½)/W, (j + ½)/H)` in UV (the [`crate::uv_raster`] convention).
+/// A linear lightmap to look up: an [`Image`] of 1 (grey), 3 (RGB) or 4 (RGB and an ignored
+/// alpha) channels, texel (i, j) centred at `((i + ½)/W, (j + ½)/H)` in UV (the
+/// [`crate::uv_raster`] convention).
 #[derive(Debug, Clone, Copy)]
 pub struct Lightmap<'a> {
-    width: u32,
-    height: u32,
-    rgb: &'a [f32],
+    image: &'a Image,
 }
 
 impl<'a> Lightmap<'a> {
-    /// A `width × height` lightmap over `3 W H` finite samples (an error otherwise).
-    pub fn new(width: u32, height: u32, rgb: &'a [f32]) -> Result<Self> {
-        if width == 0 || height == 0 || rgb.len() != 3 * width as usize * height as usize {
-            return Err(GiloError::Dimension(format!("a {width}x{height} RGB lightmap with {} samples", rgb.len())));
+    /// Checks the image: non-empty, 1, 3 or 4 channels, `W H C` samples, all finite.
+    pub fn new(image: &'a Image) -> Result<Self> {
+        let (w, h, c) = (image.width as usize, image.height as usize, image.channels);
+        if w == 0 || h == 0 || ![1, 3, 4].contains(&c) || image.data.len() != w * h * c {
+            return Err(GiloError::Dimension(format!(
+                "a lightmap needs 1, 3 or 4 channels over W·H texels: {w}x{h}x{c} with {} samples",
+                image.data.len()
+            )));
         }
-        if !rgb.iter().all(|x| x.is_finite()) {
+        if !image.data.iter().all(|x| x.is_finite()) {
             return Err(GiloError::NonFinite("a lightmap texel is not finite".into()));
         }
-        Ok(Lightmap { width, height, rgb })
+        Ok(Lightmap { image })
     }
 
     /// The bilinear lookup at `(u, v)`: the four texels around `(uW − ½, vH − ½)`, weighted by
-    /// their distance, indices clamped to the edge.
+    /// their distance, indices clamped to the edge; grey maps to RGB.
     pub fn bilinear(&self, uv: [f32; 2]) -> [f32; 3] {
-        let (w, h) = (self.width as i64, self.height as i64);
-        let (x, y) = (uv[0] * self.width as f32 - 0.5, uv[1] * self.height as f32 - 0.5);
+        let img = self.image;
+        let (w, h) = (img.width as i64, img.height as i64);
+        let (x, y) = (uv[0] * img.width as f32 - 0.5, uv[1] * img.height as f32 - 0.5);
         let (x0, y0) = (x.floor(), y.floor());
         let (fx, fy) = (x - x0, y - y0);
         let texel = |i: i64, j: i64| {
-            let k = 3 * (j.clamp(0, h - 1) * w + i.clamp(0, w - 1)) as usize;
-            [self.rgb[k], self.rgb[k + 1], self.rgb[k + 2]]
+            let k = img.channels * (j.clamp(0, h - 1) * w + i.clamp(0, w - 1)) as usize;
+            if img.channels == 1 { [img.data[k]; 3] } else { [img.data[k], img.data[k + 1], img.data[k + 2]] }
         };
         let (i, j) = (x0 as i64, y0 as i64);
         let [a, b, c, d] = [texel(i, j), texel(i + 1, j), texel(i, j + 1), texel(i + 1, j + 1)];
@@ -66,13 +71,8 @@ pub enum Shading<'a> {
 /// A rendered image.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Rendered {
-    /// Width in pixels.
-    pub width: u32,
-    /// Height in pixels.
-    pub height: u32,
-    /// Linear RGB, row-major from the top row, `rgb[3 (y W + x) + c]`; the background where
-    /// no triangle is seen.
-    pub rgb: Vec<f32>,
+    /// Linear RGB (3 channels), row 0 at the top; the background where no triangle is seen.
+    pub image: Image,
     /// The camera-space depth `z` of the visible surface per pixel, `+∞` where none.
     pub depth: Vec<f32>,
 }
@@ -150,7 +150,7 @@ pub fn render(
         rgb.extend(c);
         depth.extend(d);
     }
-    Ok(Rendered { width, height, rgb, depth })
+    Ok(Rendered { image: Image::from_data(width, height, 3, rgb)?, depth })
 }
 
 /// Draws rows `y0..y1` of the image from the listed screen triangles.

@@ -12,6 +12,7 @@
 use crate::mesh::Mesh;
 use crate::tri2d::{bounds, centre_range, covering_weights};
 use gilo_core::{GiloError, Result};
+use gilo_image::Image;
 use glam::Vec3;
 
 /// The centre of texel `(i, j)` of a `width × height` lightmap in UV: `((i+½)/W, (j+½)/H)`.
@@ -67,6 +68,13 @@ impl UvRaster {
                 }
             }
         }
+    }
+
+    /// A lightmap of per-vertex values: an [`Image`] of C channels holding
+    /// [`UvRaster::interpolate`]'s texels (C in 1..=4).
+    pub fn lightmap<const C: usize>(&self, triangles: &[[u32; 3]], values: &[[f32; C]]) -> Result<Image> {
+        let texels = self.interpolate(triangles, values)?;
+        Image::from_data(self.width, self.height, C, texels.as_flattened().to_vec())
     }
 
     /// Interpolates per-vertex values into the texels (`Σ b_k f(v_k)`; zero where empty).
@@ -126,24 +134,18 @@ impl UvRaster {
 /// Dilates a lightmap across chart borders, `steps` times: each step, every empty texel with
 /// filled 8-neighbours takes the chart that most of them belong to (ties: the lower chart id)
 /// and the mean of that chart's neighbouring values. Filled texels are never changed, so a
-/// bilinear lookup inside a chart reads only that chart's values. `values` and `mask` are
-/// row-major `width × height` (an error otherwise); `mask` gains the dilated texels.
-pub fn dilate<const C: usize>(
-    values: &mut [[f32; C]],
-    mask: &mut [Option<u32>],
-    width: u32,
-    height: u32,
-    steps: u32,
-) -> Result<()> {
-    let texels = width as usize * height as usize;
-    if values.len() != texels || mask.len() != texels {
+/// bilinear lookup inside a chart reads only that chart's values. `mask` holds the chart of
+/// each texel of `lightmap` (row-major; an error if it differs in size) and gains the dilated
+/// texels.
+pub fn dilate(lightmap: &mut Image, mask: &mut [Option<u32>], steps: u32) -> Result<()> {
+    let (w, h, c) = (lightmap.width as i64, lightmap.height as i64, lightmap.channels);
+    if mask.len() != (w * h) as usize || lightmap.data.len() != mask.len() * c {
         return Err(GiloError::Dimension(format!(
-            "{} values and {} mask entries for {width}x{height} texels",
-            values.len(),
+            "a {w}x{h}x{c} lightmap with {} samples and a mask of {} texels",
+            lightmap.data.len(),
             mask.len()
         )));
     }
-    let (w, h) = (width as i64, height as i64);
     for _ in 0..steps {
         let before = mask.to_vec();
         let mut grew = false;
@@ -156,12 +158,14 @@ pub fn dilate<const C: usize>(
                 let neighbours: Vec<(u32, usize)> = (-1..=1)
                     .flat_map(|dj| (-1..=1).map(move |di| (i + di, j + dj)))
                     .filter(|&(x, y)| (0..w).contains(&x) && (0..h).contains(&y))
-                    .filter_map(|(x, y)| before[(y * w + x) as usize].map(|c| (c, (y * w + x) as usize)))
+                    .filter_map(|(x, y)| before[(y * w + x) as usize].map(|chart| (chart, (y * w + x) as usize)))
                     .collect();
                 let Some(chart) = majority_chart(&neighbours) else { continue };
                 let from: Vec<usize> = neighbours.iter().filter(|n| n.0 == chart).map(|n| n.1).collect();
-                values[texel] =
-                    std::array::from_fn(|c| from.iter().map(|&k| values[k][c]).sum::<f32>() / from.len() as f32);
+                for k in 0..c {
+                    let sum: f32 = from.iter().map(|&t| lightmap.data[t * c + k]).sum();
+                    lightmap.data[texel * c + k] = sum / from.len() as f32;
+                }
                 mask[texel] = Some(chart);
                 grew = true;
             }

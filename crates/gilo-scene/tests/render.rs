@@ -4,6 +4,7 @@
 
 mod common;
 
+use gilo_image::Image;
 use gilo_scene::Mesh;
 use gilo_scene::atlas::{ATLAS_PADDING, Atlas};
 use gilo_scene::camera::Camera;
@@ -56,14 +57,18 @@ fn a_square_covers_its_projected_pixels_at_its_depth() {
             assert_eq!(img.depth[k].is_finite(), inside, "pixel ({i}, {j})");
             if inside {
                 assert!((img.depth[k] - 4.0).abs() < 1e-5);
-                assert_eq!(&img.rgb[3 * k..3 * k + 3], &[0.25, 0.5, 1.0]);
+                assert_eq!(&img.image.data[3 * k..3 * k + 3], &[0.25, 0.5, 1.0]);
             } else {
-                assert_eq!(&img.rgb[3 * k..3 * k + 3], &[0.0; 3]);
+                assert_eq!(&img.image.data[3 * k..3 * k + 3], &[0.0; 3]);
             }
         }
     }
     let bad = vec![[0.0; 3]; 3];
     assert!(render(&square(), &cam, 32, 32, Shading::VertexColours(&bad), [0.0; 3]).is_err());
+    let grey = Image::from_data(2, 1, 1, vec![0.5, f32::NAN]).unwrap();
+    assert!(Lightmap::new(&grey).is_err(), "a NaN texel");
+    let two = Image::from_data(2, 1, 2, vec![0.5; 4]).unwrap();
+    assert!(Lightmap::new(&two).is_err(), "two channels");
     let nan = vec![[f32::NAN; 3]; 4];
     assert!(render(&square(), &cam, 32, 32, Shading::VertexColours(&nan), [0.0; 3]).is_err());
 }
@@ -82,7 +87,7 @@ fn a_camera_inside_a_box_sees_walls_everywhere() {
     let colours = headlight_colours(&mesh, cam.eye);
     let img = render(&mesh, &cam, 40, 30, Shading::VertexColours(&colours), [0.0; 3]).unwrap();
     assert!(img.depth.iter().all(|d| d.is_finite() && *d > 0.0), "a pixel saw through a wall");
-    assert!(img.rgb.iter().all(|c| c.is_finite() && *c > 0.0));
+    assert!(img.image.data.iter().all(|c| c.is_finite() && *c > 0.0));
 }
 
 #[test]
@@ -99,18 +104,18 @@ fn renders_are_bit_identical_on_any_thread_count_and_lightmaps_match_vertex_colo
         pool.install(|| render(mesh, &cam, w, h, shading, [0.0; 3]).unwrap())
     };
     let (one, two) = (draw(1, Shading::VertexColours(&colours)), draw(2, Shading::VertexColours(&colours)));
-    assert!(one.rgb.iter().zip(&two.rgb).all(|(a, b)| a.to_bits() == b.to_bits()));
+    assert!(one.image.data.iter().zip(&two.image.data).all(|(a, b)| a.to_bits() == b.to_bits()));
     let seen = one.depth.iter().filter(|d| d.is_finite()).count();
     assert!(seen > (w * h) as usize / 10, "the default camera frames the mesh: {seen} pixels");
     // Bake the colours into the atlas, dilate, and render through the lightmap.
     let r = UvRaster::new(atlas.uvs(), &mesh.triangles, 512, 512).unwrap();
-    let mut texels = r.interpolate(&mesh.triangles, &colours).unwrap();
+    let mut baked = r.lightmap(&mesh.triangles, &colours).unwrap();
     let mut mask = r.chart_mask(&atlas.charts).unwrap();
-    dilate(&mut texels, &mut mask, 512, 512, ATLAS_PADDING).unwrap();
-    let map = Lightmap::new(512, 512, texels.as_flattened()).unwrap();
-    assert!(Lightmap::new(512, 511, texels.as_flattened()).is_err());
+    dilate(&mut baked, &mut mask, ATLAS_PADDING).unwrap();
+    let map = Lightmap::new(&baked).unwrap();
     let lit = draw(2, Shading::Lightmap(map));
     assert_eq!(lit.depth, one.depth);
-    let diff: f64 = lit.rgb.iter().zip(&one.rgb).map(|(a, b)| (a - b).abs() as f64).sum::<f64>() / (3 * seen) as f64;
+    let diff: f64 =
+        lit.image.data.iter().zip(&one.image.data).map(|(a, b)| (a - b).abs() as f64).sum::<f64>() / (3 * seen) as f64;
     assert!(diff < 0.01, "mean |lightmap − vertex colours| = {diff}");
 }

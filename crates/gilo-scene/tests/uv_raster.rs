@@ -5,6 +5,7 @@
 mod common;
 
 use gilo_core::synthetic::Rng;
+use gilo_image::Image;
 use gilo_scene::Mesh;
 use gilo_scene::atlas::{ATLAS_PADDING, Atlas};
 use gilo_scene::render::Lightmap;
@@ -86,15 +87,17 @@ fn dilation_fills_the_padding_never_overwrites_and_does_not_bleed() {
     let r = UvRaster::new(atlas.uvs(), &atlas.mesh.triangles, n, n).unwrap();
     let covered = r.chart_mask(&atlas.charts).unwrap();
     // Each texel carries its chart's id as its value, so any bleeding shows as a wrong value.
-    let mut values: Vec<[f32; 3]> = covered.iter().map(|c| [c.map_or(-1.0, |c| c as f32); 3]).collect();
+    let ids: Vec<[f32; 3]> = covered.iter().map(|c| [c.map_or(-1.0, |c| c as f32); 3]).collect();
+    let mut image = Image::from_data(n, n, 3, ids.as_flattened().to_vec()).unwrap();
     let mut mask = covered.clone();
-    dilate(&mut values, &mut mask, n, n, ATLAS_PADDING).unwrap();
+    dilate(&mut image, &mut mask, ATLAS_PADDING).unwrap();
+    let value = |k: usize| &image.data[3 * k..3 * k + 3];
     let mut filled = 0;
     for k in 0..covered.len() {
         if let Some(c) = covered[k] {
-            assert_eq!((mask[k], values[k][0]), (Some(c), c as f32), "texel {k} was overwritten");
+            assert_eq!((mask[k], value(k)), (Some(c), &[c as f32; 3][..]), "texel {k} was overwritten");
         } else if let Some(c) = mask[k] {
-            assert_eq!(values[k], [c as f32; 3], "dilated texel {k} mixes charts");
+            assert_eq!(value(k), &[c as f32; 3], "dilated texel {k} mixes charts");
             filled += 1;
         }
     }
@@ -112,9 +115,9 @@ fn dilation_fills_the_padding_never_overwrites_and_does_not_bleed() {
         assert!(!near_covered || filled.is_some(), "texel {k} beside a chart stayed empty");
     }
     assert!(filled > 0);
+    assert!(dilate(&mut image, &mut mask[1..], 1).is_err());
     // Bilinear lookups at random points of random triangles read only their own chart.
-    let rgb: Vec<f32> = values.as_flattened().to_vec();
-    let map = Lightmap::new(n, n, &rgb).unwrap();
+    let map = Lightmap::new(&image).unwrap();
     let mut rng = Rng::new(5);
     for _ in 0..20_000 {
         let t = rng.below(atlas.mesh.triangles.len());
