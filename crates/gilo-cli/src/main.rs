@@ -15,6 +15,7 @@ mod mix;
 mod poisson;
 mod poisson_demo;
 mod render;
+mod scene;
 mod spectral;
 
 use clap::{Parser, Subcommand};
@@ -46,6 +47,9 @@ enum Command {
     /// Environment maps: equirect ↔ octahedral conversion that conserves ∫L dω.
     #[command(subcommand)]
     Env(env::EnvCommand),
+    /// Meshes for the PRT and spectral pipelines: lightmap atlases and the CPU reference render.
+    #[command(subcommand)]
+    Scene(scene::SceneCommand),
     /// Measured speed summaries (ratios within one run).
     #[command(subcommand)]
     Bench(BenchCommand),
@@ -74,6 +78,7 @@ fn run(cli: Cli) -> Result<(), GiloError> {
         Command::Poisson(cmd) => poisson::run(cmd),
         Command::Spectral(cmd) => spectral::run(cmd),
         Command::Env(cmd) => env::run(cmd),
+        Command::Scene(cmd) => scene::run(cmd),
         Command::Bench(BenchCommand::Core(a)) => bench_core::run(a),
         Command::Bench(BenchCommand::Fit(a)) => bench_fit::run(a),
         Command::Bench(BenchCommand::Raster(a)) => bench_raster::run(a),
