@@ -13,6 +13,7 @@ mod fit;
 mod mix;
 mod poisson;
 mod poisson_demo;
+mod reference;
 mod render;
 mod spectral;
 
@@ -39,6 +40,9 @@ enum Command {
     /// Precomputed Poisson kernels: reference, fit, solve, and the WoS baseline.
     #[command(subcommand)]
     Poisson(poisson::PoissonCommand),
+    /// Reference files of any pipeline: merging the parts of a sharded run.
+    #[command(subcommand)]
+    Reference(reference::ReferenceCommand),
     /// Fluorescent spectral materials: fitted spectra, hybrid operators, closed-form colours.
     #[command(subcommand)]
     Spectral(spectral::SpectralCommand),
@@ -68,6 +72,7 @@ fn run(cli: Cli) -> Result<(), GiloError> {
         Command::Mix(cmd) => mix::run(cmd),
         Command::Fit(cmd) => fit::run(cmd),
         Command::Poisson(cmd) => poisson::run(cmd),
+        Command::Reference(cmd) => reference::run(cmd),
         Command::Spectral(cmd) => spectral::run(cmd),
         Command::Bench(BenchCommand::Core(a)) => bench_core::run(a),
         Command::Bench(BenchCommand::Fit(a)) => bench_fit::run(a),

@@ -2,11 +2,13 @@
 
 use crate::args::{parse_size, write_json};
 use clap::{Args, Subcommand};
+use gilo_core::io::Shard;
 use gilo_core::io::{read_mixture, write_mixture};
 use gilo_core::{CullPolicy, GiloError};
 use gilo_fit::fit::{FitConfig, checkpoint_path};
 use gilo_poisson::boundary::{SpanValues, read_boundary};
 use gilo_poisson::kernel::{finish_kernel, fit_config, kernel_domain, kernel_slicer};
+use gilo_poisson::reference::{ReferenceSpec, harmonic_measure_part};
 use gilo_poisson::solve::solve;
 use gilo_poisson::wos::WosOptions;
 use gilo_poisson::{Domain, ReferenceVolume, wos};
@@ -75,6 +77,10 @@ pub struct ReferenceArgs {
     /// Seed.
     #[arg(long, default_value_t = 1)]
     seed: u64,
+    /// Compute and write only part K of N (pixels p with p mod N = K); `gilo reference merge`
+    /// joins the N parts into the file an unsharded run writes.
+    #[arg(long, value_name = "K/N")]
+    shard: Option<Shard>,
     /// Output reference file (.safetensors).
     #[arg(short, long)]
     output: PathBuf,
@@ -176,20 +182,31 @@ fn write_with_preview(image: &gilo_raster::image::Image, output: &Path) -> Resul
     Ok(())
 }
 
+/// `gilo poisson reference`: the whole reference, or part `--shard K/N` of it.
+fn reference(a: ReferenceArgs) -> Result<(), GiloError> {
+    let domain = Domain::load(&a.domain)?;
+    let options = WosOptions::for_domain(&domain).with_footprint(a.footprint);
+    let spec = ReferenceSpec { width: a.res, height: a.res, z_bins: a.z_bins, walks: a.walks, seed: a.seed, options };
+    let start = std::time::Instant::now();
+    let part = harmonic_measure_part(&domain, &spec, a.shard.unwrap_or(Shard::WHOLE))?;
+    let seconds = start.elapsed().as_secs_f64();
+    let counts = gilo_poisson::WosCounts::from_map(&part.counts)?;
+    match a.shard {
+        Some(_) => part.write(&a.output)?,
+        None => gilo_core::io::ReferenceSet { shard: None, ..part }.write(&a.output)?,
+    }
+    println!(
+        "{}",
+        json!({"walks_per_second": counts.walks as f64 / seconds.max(1e-12), "steps_per_walk": counts.steps_per_walk(),
+               "seconds": seconds, "capped": counts.capped, "shard": a.shard.map(|s| s.to_string())})
+    );
+    Ok(())
+}
+
 /// Runs one `gilo poisson` subcommand.
 pub fn run(cmd: PoissonCommand) -> Result<(), GiloError> {
     match cmd {
-        PoissonCommand::Reference(a) => {
-            let domain = Domain::load(&a.domain)?;
-            let opts = WosOptions::for_domain(&domain).with_footprint(a.footprint);
-            let r = wos::harmonic_measure_with(&domain, a.res, a.res, a.z_bins, a.walks, a.seed, &opts)?;
-            r.save(&a.output)?;
-            println!(
-                "{}",
-                json!({"walks_per_second": r.stats.walks_per_second(), "steps_per_walk": r.stats.steps_per_walk(),
-                                  "seconds": r.stats.seconds, "capped": r.stats.capped})
-            );
-        }
+        PoissonCommand::Reference(a) => reference(a)?,
         PoissonCommand::Fit(a) => {
             gilo_core::io::Format::from_path(&a.output)?;
             let domain = Domain::load(&a.domain)?;
@@ -238,7 +255,10 @@ pub fn run(cmd: PoissonCommand) -> Result<(), GiloError> {
             let (w, h) = parse_size(&a.size)?;
             let s = wos::solve(&domain, &f, w, h, a.walks, a.seed)?;
             write_with_preview(&s.image, &a.output)?;
-            write_json(&a.output.with_extension("json"), &json!({"seconds": s.stats.seconds, "walks": s.stats.walks}))?;
+            write_json(
+                &a.output.with_extension("json"),
+                &json!({"seconds": s.stats.seconds, "walks": s.stats.counts.walks}),
+            )?;
             println!("{}", json!({"seconds": s.stats.seconds, "walks_per_second": s.stats.walks_per_second()}));
         }
         PoissonCommand::Demo(a) => crate::poisson_demo::run(a)?,

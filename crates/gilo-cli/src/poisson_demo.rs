@@ -391,7 +391,7 @@ impl DomainRun<'_> {
     /// Haar top-K and K 1D Gaussians per vertex at the kernel's float count.
     fn baselines(&mut self) -> Result<Value, GiloError> {
         let (res, nv) = (64u32, 17usize);
-        let volume = wos::harmonic_measure(&self.domain, res, res, 64, 2000, 3)?;
+        let volume = gilo_poisson::reference::harmonic_measure(&self.domain, res, res, 64, 2000, 3)?;
         let floats = self.kernel.len() * 10;
         let k_haar = (floats / (2 * nv * nv)).max(1);
         let k_gauss = (floats / (3 * nv * nv)).max(1);

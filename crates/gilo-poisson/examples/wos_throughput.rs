@@ -1,7 +1,8 @@
 //! WoS throughput on the built-in domains: `cargo run --release -p gilo-poisson --example
 //! wos_throughput -- [W] [BINS] [WALKS] [DOMAIN...]` (defaults 64, 64, 2000, disk star).
 
-use gilo_poisson::{Domain, wos};
+use gilo_poisson::{Domain, reference};
+use std::time::Instant;
 
 fn main() -> gilo_core::Result<()> {
     let args: Vec<String> = std::env::args().skip(1).collect();
@@ -11,13 +12,15 @@ fn main() -> gilo_core::Result<()> {
         if args.len() > 3 { args[3..].iter().map(String::as_str).collect() } else { vec!["disk", "star"] };
     for name in names {
         let d = Domain::load(name)?;
-        let r = wos::harmonic_measure(&d, w, w, bins as usize, walks, 1)?;
-        let s = r.stats;
+        let start = Instant::now();
+        let r = reference::harmonic_measure(&d, w, w, bins as usize, walks, 1)?;
+        let seconds = start.elapsed().as_secs_f64();
+        let s = r.counts;
         println!(
             "{name}: {w}x{w}x{bins}, {walks} walks/pixel, {} interior pixels: {:.2} s, {:.3e} walks/s, {:.1} steps/walk, {} capped",
             s.pixels,
-            s.seconds,
-            s.walks_per_second(),
+            seconds,
+            s.walks as f64 / seconds,
             s.steps_per_walk(),
             s.capped
         );

@@ -80,7 +80,7 @@ pub fn make_kernel(
     progress: &mut dyn FnMut(&gilo_fit::fit::Progress),
 ) -> Result<(Mixture, Evaluation)> {
     let opts = WosOptions::for_domain(domain).with_footprint(recipe.footprint);
-    let reference = crate::wos::harmonic_measure_with(
+    let reference = crate::reference::harmonic_measure_with(
         domain,
         recipe.res,
         recipe.res,

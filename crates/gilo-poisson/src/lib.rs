@@ -8,8 +8,9 @@
 //! * [`domain`]: polylines (closed or open), JSON files, built-ins, accelerated closest point,
 //!   even–odd interior test and interior masks.
 //! * [`grid`]: the pixel grid over a bounding box (the `gilo mix render` convention).
-//! * [`wos`]: Walk on Spheres (Muller 1956): the harmonic measure per pixel (the reference
-//!   [`reference::ReferenceVolume`]) and the Monte Carlo solver for a given `g`.
+//! * [`wos`]: Walk on Spheres (Muller 1956) and the Monte Carlo solver for a given `g`;
+//!   [`reference`](mod@reference): the harmonic measure per pixel by WoS ([`ReferenceVolume`]), whole or
+//!   sharded, and its file.
 //! * [`disk`]: the closed-form Poisson integral on the unit disk.
 //! * [`baselines`]: fixed-output-basis compressions of the reference at an equal number of floats
 //!   (Haar top-K, K 1D Gaussians per vertex; the paper's Fig. 9).
@@ -34,4 +35,4 @@ pub mod wos;
 pub use domain::{Curve, Domain};
 pub use grid::PixelGrid;
 pub use reference::ReferenceVolume;
-pub use wos::{WosOptions, WosStats};
+pub use wos::{WosCounts, WosOptions, WosStats};

@@ -5,15 +5,16 @@
 //! boundary point, with parameter `z`. The exit point is distributed by the harmonic measure of
 //! `x₀` (up to the `O(ε)` shell bias), so `u(x₀) = E[g(z)]` and the exit density in `z` is the
 //! Poisson kernel `P(x₀, z)`. A walk that reaches [`WosOptions::max_steps`] is stopped at its
-//! nearest boundary point and counted in [`WosStats::capped`].
+//! nearest boundary point and counted in [`WosCounts::capped`].
 //!
-//! Both entry points, [`harmonic_measure`] and [`solve`], run the same walk function over the
-//! interior pixel centres in parallel. Pixel `p` draws from its own SplitMix64 stream seeded from
-//! `(seed, p)`, so results are bit-identical for any number of threads.
+//! Both entry points, [`harmonic_measure`](crate::reference::harmonic_measure) and [`solve`],
+//! run the same walk function over the interior pixel centres in parallel. Pixel `p` draws from
+//! its own SplitMix64 stream seeded from `(seed, p)`, so results are bit-identical for any number
+//! of threads, and for any split of the pixels into [`Shard`]s.
 
 use crate::domain::Domain;
 use crate::grid::PixelGrid;
-use crate::reference::ReferenceVolume;
+use gilo_core::io::Shard;
 use gilo_core::synthetic::Rng;
 use gilo_core::{GiloError, Result};
 use gilo_raster::frame::Filter;
@@ -58,30 +59,40 @@ impl WosOptions {
     }
 }
 
-/// Counts and timing of a WoS run.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
-pub struct WosStats {
+/// The counts of a WoS run; they add up over disjoint sets of pixels (the parts of a sharded
+/// run).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct WosCounts {
     /// Walks run (interior pixels × walks per pixel).
     pub walks: u64,
     /// Total steps over all walks.
     pub steps: u64,
     /// Walks stopped by the step cap.
     pub capped: u64,
-    /// Wall-clock seconds.
-    pub seconds: f64,
     /// Interior pixels.
     pub pixels: u64,
+}
+
+impl WosCounts {
+    /// `steps / walks`.
+    pub fn steps_per_walk(&self) -> f64 {
+        self.steps as f64 / (self.walks as f64).max(1.0)
+    }
+}
+
+/// The counts and the wall-clock time of a WoS run.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct WosStats {
+    /// What the run did.
+    pub counts: WosCounts,
+    /// Wall-clock seconds.
+    pub seconds: f64,
 }
 
 impl WosStats {
     /// `walks / seconds`.
     pub fn walks_per_second(&self) -> f64 {
-        self.walks as f64 / self.seconds.max(1e-12)
-    }
-
-    /// `steps / walks`.
-    pub fn steps_per_walk(&self) -> f64 {
-        self.steps as f64 / (self.walks as f64).max(1.0)
+        self.counts.walks as f64 / self.seconds.max(1e-12)
     }
 }
 
@@ -180,27 +191,43 @@ fn pixel_stream(seed: u64, index: usize) -> Rng {
     Rng::new(a ^ b.rotate_left(17))
 }
 
-/// Runs `walks` walks from each interior pixel (from its centre, or from its box by
-/// [`WosOptions::footprint`]), folding the exits of pixel `p` into an
-/// accumulator made by `init` with `record`; `None` for exterior pixels.
-fn run_pixels<A: Send>(
-    domain: &Domain,
-    grid: &PixelGrid,
-    walks: u32,
-    seed: u64,
-    opts: &WosOptions,
+/// A WoS run over the pixels of one [`Shard`] of a grid: where, how many walks, which seed.
+pub(crate) struct PixelRun<'a> {
+    /// The domain.
+    pub domain: &'a Domain,
+    /// The grid over its bbox.
+    pub grid: &'a PixelGrid,
+    /// The pixels to run, [`Shard::units`] of the grid's flat indices.
+    pub shard: Shard,
+    /// Walks per pixel.
+    pub walks: u32,
+    /// Seed of the per-pixel streams.
+    pub seed: u64,
+    /// Walk parameters.
+    pub opts: &'a WosOptions,
+}
+
+/// Runs `walks` walks from each interior pixel of the run's shard (from its centre, or from its
+/// box by [`WosOptions::footprint`]), folding the exits of pixel `p` into an accumulator made by
+/// `init` with `record`; `None` for exterior pixels. The result lists the shard's pixels in
+/// order.
+pub(crate) fn run_pixels<A: Send>(
+    run: &PixelRun<'_>,
     init: impl Fn() -> A + Sync,
     record: impl Fn(&mut A, f64) + Sync,
 ) -> Result<(Vec<Option<A>>, WosStats)> {
+    let PixelRun { domain, grid, shard, walks, seed, opts } = *run;
     opts.check()?;
     if walks == 0 {
         return Err(GiloError::InvalidArgument("walks per pixel must be at least 1".into()));
     }
     let started = Instant::now();
     let inside = domain.interior(grid);
-    let per_pixel: Vec<(Option<A>, u64, u64)> = (0..grid.len())
+    let (first, stride) = (shard.index() as usize, shard.count() as usize);
+    let per_pixel: Vec<(Option<A>, u64, u64)> = (0..shard.len(grid.len()))
         .into_par_iter()
-        .map(|p| {
+        .map(|t| {
+            let p = first + t * stride;
             if !inside[p] {
                 return (None, 0, 0);
             }
@@ -218,96 +245,33 @@ fn run_pixels<A: Send>(
             (Some(acc), steps, capped)
         })
         .collect();
-    let mut stats = WosStats::default();
+    let mut counts = WosCounts::default();
     let mut out = Vec::with_capacity(per_pixel.len());
     for (acc, steps, capped) in per_pixel {
-        stats.pixels += u64::from(acc.is_some());
-        stats.steps += steps;
-        stats.capped += capped;
+        counts.pixels += u64::from(acc.is_some());
+        counts.steps += steps;
+        counts.capped += capped;
         out.push(acc);
     }
-    stats.walks = stats.pixels * u64::from(walks);
-    stats.seconds = started.elapsed().as_secs_f64();
-    if stats.capped > 0 {
-        tracing::warn!(capped = stats.capped, walks = stats.walks, "WoS walks hit the step cap of {}", opts.max_steps);
+    counts.walks = counts.pixels * u64::from(walks);
+    let stats = WosStats { counts, seconds: started.elapsed().as_secs_f64() };
+    if counts.capped > 0 {
+        tracing::warn!(
+            capped = counts.capped,
+            walks = counts.walks,
+            "WoS walks hit the step cap of {}",
+            opts.max_steps
+        );
     }
     tracing::debug!(
-        walks = stats.walks,
-        steps_per_walk = stats.steps_per_walk(),
+        walks = counts.walks,
+        steps_per_walk = counts.steps_per_walk(),
         walks_per_s = stats.walks_per_second(),
         seconds = stats.seconds,
+        shard = %shard,
         "WoS run done"
     );
     Ok((out, stats))
-}
-
-/// [`harmonic_measure_with`] with [`WosOptions::for_domain`].
-pub fn harmonic_measure(
-    domain: &Domain,
-    width: u32,
-    height: u32,
-    z_bins: usize,
-    walks_per_pixel: u32,
-    seed: u64,
-) -> Result<ReferenceVolume> {
-    harmonic_measure_with(domain, width, height, z_bins, walks_per_pixel, seed, &WosOptions::for_domain(domain))
-}
-
-/// The Poisson kernel on the W×H grid over the domain's bbox, binned in `z`.
-///
-/// For interior pixel `x` and bin `b` (`z ∈ [b/B, (b+1)/B)`), the density is
-/// `P_b(x) = n_b(x) / (N·Δz)` with `n_b` the number of the `N` walks that exit in bin `b` and
-/// `Δz = 1/B`, so `Σ_b P_b Δz = 1` and `u(x) ≈ Σ_b P_b(x) g(z_b) Δz`. With the `Pixel`
-/// footprint the walks start uniformly over the pixel box ∩ Ω, so `P_b` is the pixel's average
-/// density. Capped walks count at their nearest boundary point. Exterior pixels are 0.
-pub fn harmonic_measure_with(
-    domain: &Domain,
-    width: u32,
-    height: u32,
-    z_bins: usize,
-    walks_per_pixel: u32,
-    seed: u64,
-    opts: &WosOptions,
-) -> Result<ReferenceVolume> {
-    if z_bins == 0 {
-        return Err(GiloError::InvalidArgument("z_bins must be at least 1".into()));
-    }
-    let grid = domain.grid(width, height)?;
-    let bin = |z: f64| ((z * z_bins as f64) as usize).min(z_bins - 1);
-    let (hist, stats) = run_pixels(
-        domain,
-        &grid,
-        walks_per_pixel,
-        seed,
-        opts,
-        || vec![0u32; z_bins],
-        |h: &mut Vec<u32>, z| h[bin(z)] += 1,
-    )?;
-    let scale = z_bins as f64 / f64::from(walks_per_pixel);
-    let mut slices = vec![vec![0f32; grid.len()]; z_bins];
-    let mut mask = vec![0f32; grid.len()];
-    for (p, h) in hist.iter().enumerate() {
-        if let Some(h) = h {
-            mask[p] = 1.0;
-            for (b, &n) in h.iter().enumerate() {
-                slices[b][p] = (f64::from(n) * scale) as f32;
-            }
-        }
-    }
-    let slices = slices.into_iter().map(|d| Image::from_data(width, height, 1, d)).collect::<Result<Vec<_>>>()?;
-    Ok(ReferenceVolume {
-        width,
-        height,
-        z_bins,
-        bbox: grid.bbox,
-        slices,
-        mask,
-        walks: walks_per_pixel,
-        z_spans: domain.z_spans(),
-        seed,
-        options: *opts,
-        stats,
-    })
 }
 
 /// A Monte Carlo solution: the mean, its standard error and the run's statistics.
@@ -346,12 +310,9 @@ pub fn solve_with(
 ) -> Result<WosSolution> {
     let grid = domain.grid(width, height)?;
     // (count, mean, M2, all finite)
+    let run = PixelRun { domain, grid: &grid, shard: Shard::WHOLE, walks: walks_per_pixel, seed, opts };
     let (acc, stats) = run_pixels(
-        domain,
-        &grid,
-        walks_per_pixel,
-        seed,
-        opts,
+        &run,
         || (0u32, 0f64, 0f64, true),
         |a: &mut (u32, f64, f64, bool), z| {
             let v = boundary(z);
@@ -383,6 +344,7 @@ pub fn solve_with(
 pub fn bench_summary(domain: &Domain, width: u32, height: u32, walks: u32, seed: u64) -> Result<WosStats> {
     let grid = domain.grid(width, height)?;
     let opts = WosOptions::for_domain(domain);
-    let (_, stats) = run_pixels(domain, &grid, walks, seed, &opts, || (), |_, _| {})?;
+    let run = PixelRun { domain, grid: &grid, shard: Shard::WHOLE, walks, seed, opts: &opts };
+    let (_, stats) = run_pixels(&run, || (), |_, _| {})?;
     Ok(stats)
 }

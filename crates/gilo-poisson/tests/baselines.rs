@@ -5,7 +5,7 @@ use gilo_poisson::baselines::gauss1d::Gaussians1d;
 use gilo_poisson::baselines::haar::HaarTopK;
 use gilo_poisson::baselines::{VertexBaseline, VertexField};
 use gilo_poisson::disk::closed_form_image;
-use gilo_poisson::{Domain, ReferenceVolume, wos};
+use gilo_poisson::{Domain, ReferenceVolume};
 use gilo_raster::image::Image;
 use std::f64::consts::TAU;
 
@@ -14,7 +14,7 @@ fn g(z: f64) -> f64 {
 }
 
 fn reference() -> ReferenceVolume {
-    wos::harmonic_measure(&Domain::builtin("disk").unwrap(), 24, 24, 64, 1500, 21).unwrap()
+    gilo_poisson::reference::harmonic_measure(&Domain::builtin("disk").unwrap(), 24, 24, 64, 1500, 21).unwrap()
 }
 
 /// Relative L2 error over the pixels with `r ≤ 0.9`.

@@ -29,7 +29,7 @@ fn disk_pipeline_against_the_closed_form() {
     let domain = Domain::builtin("disk").unwrap();
     // Pixel averages at 48², solved at 64²: the solve samples between the reference's pixels.
     let opts = WosOptions::for_domain(&domain).with_footprint(Filter::Pixel);
-    let reference = wos::harmonic_measure_with(&domain, 48, 48, 32, 1000, 1, &opts).unwrap();
+    let reference = gilo_poisson::reference::harmonic_measure_with(&domain, 48, 48, 32, 1000, 1, &opts).unwrap();
     let config = fit_config(Budget::Lobes(300), 800, 1);
     let (kernel, eval) =
         fit_kernel(&domain, &reference, config, Backend::Cpu, &AtomicBool::new(false), &mut |_| {}).unwrap();

@@ -1,9 +1,9 @@
 //! Walk on Spheres against the disk's closed form, within Monte Carlo error; normalisation,
-//! determinism and the reference file.
+//! determinism (reference files: `reference_files.rs`).
 
 use gilo_poisson::disk::closed_form_at;
 use gilo_poisson::wos::{self, WosOptions};
-use gilo_poisson::{Domain, ReferenceVolume};
+use gilo_poisson::{Domain, ReferenceVolume, reference};
 use gilo_raster::frame::Filter;
 use std::f64::consts::TAU;
 
@@ -51,8 +51,11 @@ fn wos_solve_matches_the_disk_closed_form() {
         worst = worst.max(err / se);
         checked += 1;
     }
-    assert_eq!(sol.stats.capped, 0);
-    eprintln!("disk solve: {checked} pixels, worst |err|/σ = {worst:.2}, {:.1} steps/walk", sol.stats.steps_per_walk());
+    assert_eq!(sol.stats.counts.capped, 0);
+    eprintln!(
+        "disk solve: {checked} pixels, worst |err|/σ = {worst:.2}, {:.1} steps/walk",
+        sol.stats.counts.steps_per_walk()
+    );
     assert!(checked > 40);
 }
 
@@ -97,7 +100,7 @@ fn harmonic_measure_integrates_to_the_closed_form_and_to_one() {
     let disk = Domain::builtin("disk").unwrap();
     let (w, h, bins, n) = (12, 12, 64, 6000);
     let opts = WosOptions { epsilon: EPS, ..WosOptions::for_domain(&disk) };
-    let r = wos::harmonic_measure_with(&disk, w, h, bins, n, 5, &opts).unwrap();
+    let r = reference::harmonic_measure_with(&disk, w, h, bins, n, 5, &opts).unwrap();
     assert_eq!((r.slices.len(), r.z_bins, r.walks), (bins, bins, n));
     assert_eq!(r.z_spans, [gilo_poisson::domain::ZSpan::WHOLE_CLOSED]);
     let u = r.integrate(&g);
@@ -136,14 +139,19 @@ fn results_do_not_depend_on_the_thread_count() {
     let run = |threads: usize| {
         let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
         pool.install(|| {
-            let r = wos::harmonic_measure(&star, 10, 9, 16, 50, 99).unwrap();
+            let r = reference::harmonic_measure(&star, 10, 9, 16, 50, 99).unwrap();
             let s = wos::solve(&star, &g, 10, 9, 50, 99).unwrap();
-            (bits(&r), s.image.data.iter().map(|v| v.to_bits()).collect::<Vec<_>>(), r.stats.steps, s.stats.steps)
+            (
+                bits(&r),
+                s.image.data.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+                r.counts.steps,
+                s.stats.counts.steps,
+            )
         })
     };
     let one = run(1);
     assert_eq!(one, run(3));
-    let other_seed = wos::harmonic_measure(&star, 10, 9, 16, 50, 100).unwrap();
+    let other_seed = reference::harmonic_measure(&star, 10, 9, 16, 50, 100).unwrap();
     assert_ne!(one.0, bits(&other_seed));
     // Both entry points run the same walks for the same seed, so their step counts agree.
     assert_eq!(one.2, one.3);
@@ -153,48 +161,14 @@ fn results_do_not_depend_on_the_thread_count() {
 fn step_cap_is_counted_and_still_normalised() {
     let sq = Domain::builtin("square").unwrap();
     let opts = WosOptions { epsilon: 1e-9, max_steps: 3, ..WosOptions::for_domain(&sq) };
-    let r = wos::harmonic_measure_with(&sq, 6, 6, 8, 40, 1, &opts).unwrap();
-    assert!(r.stats.capped > 0 && r.stats.capped <= r.stats.walks);
+    let r = reference::harmonic_measure_with(&sq, 6, 6, 8, 40, 1, &opts).unwrap();
+    assert!(r.counts.capped > 0 && r.counts.capped <= r.counts.walks);
     let mass: f64 = r.column(14).iter().map(|v| v * r.dz()).sum();
     assert!((mass - 1.0).abs() < 1e-6);
-    assert!(wos::harmonic_measure_with(&sq, 6, 6, 8, 40, 1, &WosOptions { epsilon: 0.0, ..opts }).is_err());
-    assert!(wos::harmonic_measure(&sq, 6, 6, 0, 40, 1).is_err());
+    assert!(reference::harmonic_measure_with(&sq, 6, 6, 8, 40, 1, &WosOptions { epsilon: 0.0, ..opts }).is_err());
+    assert!(reference::harmonic_measure(&sq, 6, 6, 0, 40, 1).is_err());
     assert!(wos::solve(&sq, &g, 6, 6, 0, 1).is_err());
     assert!(wos::solve(&sq, &|_| f64::NAN, 6, 6, 2, 1).is_err());
-}
-
-#[test]
-fn reference_files_round_trip() {
-    let occ = Domain::builtin("occluder").unwrap();
-    let opts = WosOptions::for_domain(&occ).with_footprint(Filter::Pixel);
-    let r = wos::harmonic_measure_with(&occ, 9, 7, 8, 20, 3, &opts).unwrap();
-    assert_eq!(r.z_spans, occ.z_spans());
-    assert_eq!(r.z_spans.len(), 2);
-    assert!(r.z_spans.iter().all(|s| s.closed));
-    let dir = std::env::temp_dir().join(format!("gilo-poisson-ref-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    let path = dir.join("ref.safetensors");
-    r.save(&path).unwrap();
-    let back = ReferenceVolume::load(&path).unwrap();
-    assert_eq!((&back, back.options.footprint), (&r, Filter::Pixel));
-    // A file from before z spans, with `periodic` in its meta, reads as one span over [0, 1).
-    let bytes = std::fs::read(&path).unwrap();
-    let n = u64::from_le_bytes(bytes[..8].try_into().unwrap()) as usize;
-    let header = std::str::from_utf8(&bytes[8..8 + n]).unwrap();
-    let (start, end) = (header.find("\\\"z_spans\\\"").unwrap(), header.find("],\\\"seed").unwrap());
-    for (flag, closed) in [("true", true), ("false", false)] {
-        let old = format!("{}\\\"periodic\\\":{flag}{}", &header[..start], &header[end + 1..]);
-        let mut file = (old.len() as u64).to_le_bytes().to_vec();
-        file.extend_from_slice(old.as_bytes());
-        file.extend_from_slice(&bytes[8 + n..]);
-        std::fs::write(&path, file).unwrap();
-        let back = ReferenceVolume::load(&path).unwrap();
-        assert_eq!(back.z_spans, [gilo_poisson::domain::ZSpan { lo: 0.0, hi: 1.0, closed }]);
-    }
-    std::fs::write(&path, b"not a file").unwrap();
-    let msg = ReferenceVolume::load(&path).unwrap_err().to_string();
-    assert!(msg.contains("ref.safetensors"), "{msg}");
-    std::fs::remove_dir_all(&dir).unwrap();
 }
 
 #[test]
@@ -234,6 +208,6 @@ fn wos_reproduces_a_harmonic_polynomial_on_every_builtin() {
             assert!(err <= 4.0 * se + bias, "{name} pixel {p}: err {err}, σ {se}");
             worst = worst.max(err / se.max(1e-12));
         }
-        eprintln!("{name}: worst |err|/σ = {worst:.2}, {:.1} steps/walk", sol.stats.steps_per_walk());
+        eprintln!("{name}: worst |err|/σ = {worst:.2}, {:.1} steps/walk", sol.stats.counts.steps_per_walk());
     }
 }

@@ -1,15 +1,23 @@
 //! Mixture files, chosen by extension: `.json` (the interchange format) and `.safetensors`
 //! (large mixtures), and hybrid operator files ([`read_hybrid`], [`write_hybrid`]) likewise.
+//! Reference files ([`ReferenceSet`]) hold the slices of a precomputed reference, whole or
+//! as one [`Shard`] of a sharded run ([`merge_references`]).
 //! Both round-trip every f64 exactly. Writes are atomic: data goes to a temporary file in the
 //! target's folder, which is renamed over the target only on success.
 
 mod atomic;
 mod hybrid;
 mod json;
+mod reference_merge;
+mod reference_set;
 mod safetensors;
+mod shard;
 
 pub use atomic::AtomicFile;
 pub use hybrid::{HYBRID_TAG, read_hybrid, write_hybrid};
+pub use reference_merge::{merge_reference_files, merge_references};
+pub use reference_set::{REFERENCE_TAG, ReferenceSet, SliceLayout};
+pub use shard::Shard;
 
 use crate::error::{GiloError, Result};
 use crate::mixture::Mixture;

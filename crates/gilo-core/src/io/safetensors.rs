@@ -25,6 +25,18 @@ pub(super) struct Parsed<'a> {
     tensors: SafeTensors<'a>,
 }
 
+impl<'a> Parsed<'a> {
+    /// The `__metadata__` string under `key`.
+    pub(super) fn text(&self, key: &str) -> Option<&str> {
+        self.meta.get(key).map(String::as_str)
+    }
+
+    /// The tensor `name`, if the file has it.
+    pub(super) fn tensor(&self, name: &str) -> Option<safetensors::tensor::TensorView<'a>> {
+        self.tensors.tensor(name).ok()
+    }
+}
+
 /// Parses the header and checks `__metadata__.format`: it must be `tag` when present, and must be
 /// present when `required`.
 pub(super) fn open<'a>(bytes: &'a [u8], tag: &str, required: bool) -> Result<Parsed<'a>> {
@@ -123,11 +135,7 @@ impl Header {
         meta: &Map<String, Value>,
     ) -> Result<()> {
         for (name, shape) in TENSORS.iter().zip([vec![n, channels], vec![n, dim], vec![n, dim, dim]]) {
-            let bytes = 8 * shape.iter().product::<usize>();
-            let offsets = [self.offset, self.offset + bytes];
-            self.tensors
-                .insert(format!("{prefix}{name}"), json!({"dtype": "F64", "shape": shape, "data_offsets": offsets}));
-            self.offset += bytes;
+            self.tensor(&format!("{prefix}{name}"), Dtype::F64, &shape);
         }
         self.metadata.insert(format!("{prefix}dim"), dim.to_string().into());
         if let Some(k) = out_dim {
@@ -135,6 +143,21 @@ impl Header {
         }
         self.metadata.insert(format!("{prefix}channels"), channels.to_string().into());
         self.meta(&format!("{prefix}meta"), meta)
+    }
+
+    /// Adds the entry of tensor `name` of `dtype` and `shape`; its data must follow the data of
+    /// the entries added before it.
+    pub(super) fn tensor(&mut self, name: &str, dtype: Dtype, shape: &[usize]) {
+        let bytes = dtype.size() * shape.iter().product::<usize>();
+        let offsets = [self.offset, self.offset + bytes];
+        self.tensors
+            .insert(name.into(), json!({"dtype": format!("{dtype:?}"), "shape": shape, "data_offsets": offsets}));
+        self.offset += bytes;
+    }
+
+    /// Stores `text` under metadata `key`.
+    pub(super) fn text(&mut self, key: &str, text: String) {
+        self.metadata.insert(key.into(), Value::String(text));
     }
 
     /// Stores `meta` as a JSON string under `key`.
@@ -155,6 +178,14 @@ impl Header {
         out.write_all(&text)?;
         Ok(())
     }
+}
+
+/// Writes values as F32 little-endian tensor data.
+pub(super) fn write_f32s(out: &mut impl Write, values: &[f32]) -> Result<()> {
+    for v in values {
+        out.write_all(&v.to_le_bytes())?;
+    }
+    Ok(())
 }
 
 /// Writes values as F64 little-endian tensor data.

@@ -1,0 +1,109 @@
+//! The WoS run that makes a reference, whole or one [`Shard`] of its pixels.
+//!
+//! Each pixel's walks draw from the pixel's own stream and its densities depend on nothing
+//! else, so part `K/N` holds exactly the values an unsharded run gives its pixels, and merging
+//! the `N` parts ([`gilo_core::io::merge_references`]) rebuilds the unsharded file bit for bit.
+
+use super::{ReferenceVolume, WosProvenance, file::KIND};
+use crate::domain::Domain;
+use crate::wos::{PixelRun, WosOptions, run_pixels};
+use gilo_core::io::{ReferenceSet, Shard, SliceLayout};
+use gilo_core::{GiloError, Result};
+
+/// What a reference run computes: a W×H grid over the domain's bbox, B bins of `z`, N walks
+/// per interior pixel from streams seeded by `seed`, and the walk parameters.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ReferenceSpec {
+    /// Width W.
+    pub width: u32,
+    /// Height H.
+    pub height: u32,
+    /// Bins B of `z`.
+    pub z_bins: usize,
+    /// Walks per interior pixel N.
+    pub walks: u32,
+    /// Seed.
+    pub seed: u64,
+    /// Walk parameters.
+    pub options: WosOptions,
+}
+
+/// [`harmonic_measure_with`] with [`WosOptions::for_domain`].
+pub fn harmonic_measure(
+    domain: &Domain,
+    width: u32,
+    height: u32,
+    z_bins: usize,
+    walks_per_pixel: u32,
+    seed: u64,
+) -> Result<ReferenceVolume> {
+    harmonic_measure_with(domain, width, height, z_bins, walks_per_pixel, seed, &WosOptions::for_domain(domain))
+}
+
+/// The Poisson kernel on the W×H grid over the domain's bbox, binned in `z`.
+///
+/// For interior pixel `x` and bin `b` (`z ∈ [b/B, (b+1)/B)`), the density is
+/// `P_b(x) = n_b(x) / (N·Δz)` with `n_b` the number of the `N` walks that exit in bin `b` and
+/// `Δz = 1/B`, so `Σ_b P_b Δz = 1` and `u(x) ≈ Σ_b P_b(x) g(z_b) Δz`. With the `Pixel`
+/// footprint the walks start uniformly over the pixel box ∩ Ω, so `P_b` is the pixel's average
+/// density. Capped walks count at their nearest boundary point. Exterior pixels are 0.
+pub fn harmonic_measure_with(
+    domain: &Domain,
+    width: u32,
+    height: u32,
+    z_bins: usize,
+    walks_per_pixel: u32,
+    seed: u64,
+    opts: &WosOptions,
+) -> Result<ReferenceVolume> {
+    let spec = ReferenceSpec { width, height, z_bins, walks: walks_per_pixel, seed, options: *opts };
+    let whole = harmonic_measure_part(domain, &spec, Shard::WHOLE)?;
+    ReferenceVolume::from_set(ReferenceSet { shard: None, ..whole })
+}
+
+/// Part `shard` of the reference of [`harmonic_measure_with`]: the densities and mask of the
+/// pixels [`Shard::units`] owns, with their counts, as a part for
+/// [`merge_references`](gilo_core::io::merge_references).
+pub fn harmonic_measure_part(
+    domain: &Domain,
+    spec: &ReferenceSpec,
+    shard: Shard,
+) -> Result<ReferenceSet<WosProvenance>> {
+    let z_bins = spec.z_bins;
+    if z_bins == 0 {
+        return Err(GiloError::InvalidArgument("z_bins must be at least 1".into()));
+    }
+    let grid = domain.grid(spec.width, spec.height)?;
+    let bin = |z: f64| ((z * z_bins as f64) as usize).min(z_bins - 1);
+    let run = PixelRun { domain, grid: &grid, shard, walks: spec.walks, seed: spec.seed, opts: &spec.options };
+    let (hist, stats) = run_pixels(&run, || vec![0u32; z_bins], |h: &mut Vec<u32>, z| h[bin(z)] += 1)?;
+    tracing::info!(%shard, seconds = stats.seconds, walks_per_s = stats.walks_per_second(), "WoS reference computed");
+    let scale = z_bins as f64 / f64::from(spec.walks);
+    let n = hist.len();
+    let mut values = vec![0f32; z_bins * n];
+    let mut mask = vec![0f32; n];
+    for (t, h) in hist.iter().enumerate() {
+        if let Some(h) = h {
+            mask[t] = 1.0;
+            for (b, &count) in h.iter().enumerate() {
+                values[b * n + t] = (f64::from(count) * scale) as f32;
+            }
+        }
+    }
+    Ok(ReferenceSet {
+        kind: KIND.into(),
+        layout: SliceLayout { slices: z_bins, height: spec.height as usize, width: spec.width as usize, channels: 1 },
+        shard: Some(shard),
+        values,
+        mask: Some(mask),
+        counts: stats.counts.to_map(),
+        provenance: WosProvenance {
+            domain: Some(domain.to_json()),
+            bbox: grid.bbox,
+            walks: spec.walks,
+            z_spans: domain.z_spans(),
+            seed: spec.seed,
+            options: spec.options,
+        },
+    })
+}

@@ -1,0 +1,115 @@
+//! Reference files: the round trip, the shipped file of the older format, and sharded runs whose
+//! merged parts are bit-identical to one run.
+
+use gilo_core::io::{ReferenceSet, Shard, merge_references};
+use gilo_poisson::domain::ZSpan;
+use gilo_poisson::reference::{self, ReferenceSpec, WosProvenance, harmonic_measure_part};
+use gilo_poisson::{Domain, ReferenceVolume, WosOptions};
+use gilo_raster::frame::Filter;
+use std::path::{Path, PathBuf};
+
+fn temp_dir(tag: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("gilo-poisson-{tag}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+#[test]
+fn reference_files_round_trip() {
+    let occ = Domain::builtin("occluder").unwrap();
+    let opts = WosOptions::for_domain(&occ).with_footprint(Filter::Pixel);
+    let r = reference::harmonic_measure_with(&occ, 9, 7, 8, 20, 3, &opts).unwrap();
+    assert_eq!(r.z_spans, occ.z_spans());
+    assert_eq!(r.z_spans.len(), 2);
+    assert!(r.z_spans.iter().all(|s| s.closed));
+    assert_eq!(r.domain.as_deref(), Some(occ.to_json().as_str()));
+    let dir = temp_dir("ref");
+    let path = dir.join("ref.safetensors");
+    r.save(&path).unwrap();
+    let back = ReferenceVolume::load(&path).unwrap();
+    assert_eq!((&back, back.options.footprint), (&r, Filter::Pixel));
+    std::fs::write(&path, b"not a file").unwrap();
+    let msg = ReferenceVolume::load(&path).unwrap_err().to_string();
+    assert!(msg.contains("ref.safetensors"), "{msg}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// The header JSON of a safetensors file with `from` replaced by `to`.
+fn edit_header(file: &[u8], from: &str, to: &str) -> Vec<u8> {
+    let n = u64::from_le_bytes(file[..8].try_into().unwrap()) as usize;
+    let header = std::str::from_utf8(&file[8..8 + n]).unwrap();
+    let edited = header.replacen(from, to, 1);
+    assert_ne!(edited, header);
+    let mut out = (edited.len() as u64).to_le_bytes().to_vec();
+    out.extend_from_slice(edited.as_bytes());
+    out.extend_from_slice(&file[8 + n..]);
+    out
+}
+
+/// `tests/data/legacy_occluder_v1.safetensors` was written by the `gilo-poisson-reference`
+/// writer (`gilo poisson reference --domain occluder --res 9 --z-bins 8 --walks 20 --seed 3`).
+/// It reads with the values of a run today, and files older still, with `periodic` instead of
+/// `z_spans`, read as one span over [0, 1).
+#[test]
+fn files_of_the_older_format_still_read() {
+    let file = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/legacy_occluder_v1.safetensors");
+    let old = ReferenceVolume::load(&file).unwrap();
+    let occ = Domain::builtin("occluder").unwrap();
+    let opts = WosOptions::for_domain(&occ).with_footprint(Filter::Pixel);
+    let now = reference::harmonic_measure_with(&occ, 9, 9, 8, 20, 3, &opts).unwrap();
+    assert_eq!(old.domain, None);
+    assert_eq!(ReferenceVolume { domain: now.domain.clone(), ..old.clone() }, now);
+    let bytes = std::fs::read(&file).unwrap();
+    let n = u64::from_le_bytes(bytes[..8].try_into().unwrap()) as usize;
+    let header = std::str::from_utf8(&bytes[8..8 + n]).unwrap();
+    let spans = &header[header.find("\\\"z_spans\\\"").unwrap()..header.find(",\\\"seed").unwrap()];
+    let dir = temp_dir("legacy");
+    let path = dir.join("old.safetensors");
+    for (flag, closed) in [("true", true), ("false", false)] {
+        std::fs::write(&path, edit_header(&bytes, spans, &format!("\\\"periodic\\\":{flag}"))).unwrap();
+        let back = ReferenceVolume::load(&path).unwrap();
+        assert_eq!(back.z_spans, [ZSpan { lo: 0.0, hi: 1.0, closed }]);
+    }
+    // Saved again, it is a file of the current format with the same contents.
+    old.save(&path).unwrap();
+    assert_eq!(ReferenceVolume::load(&path).unwrap(), old);
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+fn encode(set: &ReferenceSet<WosProvenance>) -> Vec<u8> {
+    let mut out = Vec::new();
+    set.write_to(&mut out).unwrap();
+    out
+}
+
+/// Merging N = 1, 3 and 7 parts (a 13×11 star, pixel footprint) gives the bytes of one run, and
+/// a part is not a reference until merged.
+#[test]
+fn merged_shards_are_bit_identical_to_one_run() {
+    let star = Domain::builtin("star").unwrap();
+    let options = WosOptions::for_domain(&star).with_footprint(Filter::Pixel);
+    let spec = ReferenceSpec { width: 13, height: 11, z_bins: 8, walks: 30, seed: 5, options };
+    let whole = reference::harmonic_measure_with(&star, 13, 11, 8, 30, 5, &options).unwrap();
+    let expected = encode(&whole.to_set());
+    for count in [1u32, 3, 7] {
+        let parts: Vec<_> = (0..count)
+            .rev()
+            .map(|k| {
+                let part = harmonic_measure_part(&star, &spec, Shard::new(k, count).unwrap()).unwrap();
+                (PathBuf::from(format!("part{k}")), part)
+            })
+            .collect();
+        let lone = ReferenceVolume::from_set(parts[0].1.clone()).unwrap_err().to_string();
+        assert!(lone.contains("merge the parts"), "{lone}");
+        assert_eq!(encode(&merge_references(parts).unwrap()), expected, "{count} parts");
+    }
+    // A part of another seed does not belong.
+    let mut parts: Vec<_> = (0..3)
+        .map(|k| (PathBuf::from(format!("part{k}")), harmonic_measure_part(&star, &spec, Shard::new(k, 3).unwrap())))
+        .map(|(p, r)| (p, r.unwrap()))
+        .collect();
+    parts[1].1 = harmonic_measure_part(&star, &ReferenceSpec { seed: 6, ..spec }, Shard::new(1, 3).unwrap()).unwrap();
+    let msg = merge_references(parts).unwrap_err().to_string();
+    assert!(msg.contains("part1") && msg.contains("seed"), "{msg}");
+}
