@@ -223,11 +223,10 @@ pub(crate) fn run_pixels<A: Send>(
     }
     let started = Instant::now();
     let inside = domain.interior(grid);
-    let (first, stride) = (shard.index() as usize, shard.count() as usize);
-    let per_pixel: Vec<(Option<A>, u64, u64)> = (0..shard.len(grid.len()))
+    let pixels: Vec<usize> = shard.units(grid.len()).collect();
+    let per_pixel: Vec<(Option<A>, u64, u64)> = pixels
         .into_par_iter()
-        .map(|t| {
-            let p = first + t * stride;
+        .map(|p| {
             if !inside[p] {
                 return (None, 0, 0);
             }

@@ -43,11 +43,6 @@ impl Shard {
         units.saturating_sub(k).div_ceil(n)
     }
 
-    /// Whether this part owns none of `units` work units.
-    pub fn is_empty(&self, units: usize) -> bool {
-        self.len(units) == 0
-    }
-
     /// The work units of this part among `0..units`, in increasing order.
     pub fn units(&self, units: usize) -> impl Iterator<Item = usize> + use<> {
         (self.index as usize..units).step_by(self.count as usize)
@@ -89,7 +84,8 @@ mod tests {
             }
             assert!(seen.iter().all(|&c| c == 1));
         }
-        assert!(Shard::new(0, 9).unwrap().len(3) == 1 && Shard::new(5, 9).unwrap().is_empty(3));
+        // More parts than units: the last parts are empty.
+        assert_eq!((Shard::new(0, 9).unwrap().len(3), Shard::new(5, 9).unwrap().len(3)), (1, 0));
         for bad in ["3/3", "1", "a/2", "0/0", "-1/2"] {
             assert!(bad.parse::<Shard>().is_err(), "{bad}");
         }
