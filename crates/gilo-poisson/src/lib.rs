@@ -7,7 +7,6 @@
 //!
 //! * [`domain`]: polylines (closed or open), JSON files, built-ins, accelerated closest point,
 //!   even–odd interior test and interior masks.
-//! * [`grid`]: the pixel grid over a bounding box (the `gilo mix render` convention).
 //! * [`wos`]: Walk on Spheres (Muller 1956) and the Monte Carlo solver for a given `g`;
 //!   [`reference`](mod@reference): the harmonic measure per pixel by WoS ([`ReferenceVolume`]), whole or
 //!   sharded, and its file.
@@ -23,7 +22,6 @@ pub mod boundary;
 mod bvh;
 pub mod disk;
 pub mod domain;
-pub mod grid;
 pub mod inverse;
 pub mod kernel;
 mod quadrature;
@@ -33,6 +31,5 @@ pub mod solve;
 pub mod wos;
 
 pub use domain::{Curve, Domain};
-pub use grid::PixelGrid;
 pub use reference::ReferenceVolume;
 pub use wos::{WosCounts, WosOptions, WosStats};

@@ -13,12 +13,12 @@
 //! of threads, and for any split of the pixels into [`Shard`]s.
 
 use crate::domain::Domain;
-use crate::grid::PixelGrid;
 use gilo_core::io::Shard;
 use gilo_core::synthetic::Rng;
 use gilo_core::{GiloError, Result};
-use gilo_raster::frame::Filter;
-use gilo_raster::image::Image;
+use gilo_image::Filter;
+use gilo_image::Frame;
+use gilo_image::Image;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::f64::consts::TAU;
@@ -159,7 +159,7 @@ struct Starts {
 }
 
 impl Starts {
-    fn new(domain: &Domain, grid: &PixelGrid, pixel: usize, footprint: Filter) -> Self {
+    fn new(domain: &Domain, grid: &Frame, pixel: usize, footprint: Filter) -> Self {
         let centre = grid.centre_of(pixel);
         let [hx, hy] = grid.pixel_size();
         match footprint {
@@ -196,7 +196,7 @@ pub(crate) struct PixelRun<'a> {
     /// The domain.
     pub domain: &'a Domain,
     /// The grid over its bbox.
-    pub grid: &'a PixelGrid,
+    pub grid: &'a Frame,
     /// The pixels to run, [`Shard::units`] of the grid's flat indices.
     pub shard: Shard,
     /// Walks per pixel.
@@ -223,7 +223,7 @@ pub(crate) fn run_pixels<A: Send>(
     }
     let started = Instant::now();
     let inside = domain.interior(grid);
-    let pixels: Vec<usize> = shard.units(grid.len()).collect();
+    let pixels: Vec<usize> = shard.units(grid.pixels()).collect();
     let per_pixel: Vec<(Option<A>, u64, u64)> = pixels
         .into_par_iter()
         .map(|p| {

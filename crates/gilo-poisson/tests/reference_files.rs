@@ -2,10 +2,10 @@
 //! merged parts are bit-identical to one run.
 
 use gilo_core::io::{ReferenceSet, Shard, merge_references};
+use gilo_image::Filter;
 use gilo_poisson::domain::ZSpan;
 use gilo_poisson::reference::{self, ReferenceSpec, WosProvenance, harmonic_measure_part};
 use gilo_poisson::{Domain, ReferenceVolume, WosOptions};
-use gilo_raster::frame::Filter;
 use std::path::{Path, PathBuf};
 
 fn temp_dir(tag: &str) -> PathBuf {

@@ -13,7 +13,7 @@ mod reference_set;
 mod safetensors;
 mod shard;
 
-pub use atomic::AtomicFile;
+pub use atomic::{AtomicFile, write_atomically};
 pub use hybrid::{HYBRID_TAG, read_hybrid, write_hybrid};
 pub use reference_merge::{merge_reference_files, merge_references};
 pub use reference_set::{REFERENCE_TAG, ReferenceSet, SliceLayout};

@@ -99,7 +99,7 @@ pub fn harmonic_measure_part(
         counts: stats.counts.to_map(),
         provenance: WosProvenance {
             domain: Some(domain.to_json()),
-            bbox: grid.bbox,
+            bbox: grid.bbox(),
             walks: spec.walks,
             z_spans: domain.z_spans(),
             seed: spec.seed,

@@ -8,7 +8,7 @@ use crate::domain::ZSpan;
 use crate::wos::{WosCounts, WosOptions};
 use gilo_core::io::{ReferenceSet, SliceLayout};
 use gilo_core::{GiloError, Result};
-use gilo_raster::image::Image;
+use gilo_image::Image;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::path::Path;

@@ -9,7 +9,7 @@ use super::ReferenceVolume;
 use crate::domain::ZSpan;
 use crate::wos::{WosCounts, WosOptions};
 use gilo_core::{GiloError, Result};
-use gilo_raster::image::Image;
+use gilo_image::Image;
 use safetensors::{Dtype, SafeTensors};
 use serde::Deserialize;
 

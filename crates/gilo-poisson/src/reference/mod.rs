@@ -14,10 +14,9 @@ pub use build::{ReferenceSpec, harmonic_measure, harmonic_measure_part, harmonic
 pub use file::WosProvenance;
 
 use crate::domain::ZSpan;
-use crate::grid::PixelGrid;
 use crate::wos::{WosCounts, WosOptions};
 use gilo_core::{GiloError, Result};
-use gilo_raster::image::Image;
+use gilo_image::{Frame, Image};
 
 /// The binned Poisson kernel `P(x, y, z_b)` of a domain on a W×H pixel grid over `bbox`.
 #[derive(Debug, Clone, PartialEq)]
@@ -28,7 +27,7 @@ pub struct ReferenceVolume {
     pub height: u32,
     /// Number of `z` bins B; bin `b` covers `[b/B, (b+1)/B)`.
     pub z_bins: usize,
-    /// `(x0, y0, x1, y1)` of the pixel grid ([`PixelGrid`] convention).
+    /// `(x0, y0, x1, y1)` of the pixel grid ([`Frame`] convention).
     pub bbox: [f64; 4],
     /// B images W×H×1: slice `b` is the density `P_b(x) = n_b(x)/(N·Δz)` at the pixel centre
     /// or averaged over the pixel (by `options.footprint`), 0 outside.
@@ -63,8 +62,8 @@ impl ReferenceVolume {
     }
 
     /// The pixel grid.
-    pub fn grid(&self) -> PixelGrid {
-        PixelGrid { width: self.width, height: self.height, bbox: self.bbox }
+    pub fn grid(&self) -> Result<Frame> {
+        Frame::new(self.width, self.height, self.bbox)
     }
 
     /// The mask as a W×H×1 image.
@@ -118,7 +117,7 @@ impl ReferenceVolume {
     /// Checks what a file could get wrong: the grid, the walk count, the spans, the array sizes.
     fn checked(self) -> Result<Self> {
         let bad = |m: String| GiloError::Format(m);
-        let grid = PixelGrid::new(self.width, self.height, self.bbox)?;
+        let grid = Frame::new(self.width, self.height, self.bbox)?;
         if self.z_bins == 0 || self.walks == 0 {
             return Err(bad("z_bins and walks must be at least 1".into()));
         }
@@ -126,7 +125,7 @@ impl ReferenceVolume {
             return Err(bad(format!("z_spans must tile [0, 1) in order, got {:?}", self.z_spans)));
         }
         let sizes_ok = self.slices.len() == self.z_bins
-            && self.mask.len() == grid.len()
+            && self.mask.len() == grid.pixels()
             && self.slices.iter().all(|s| (s.width, s.height, s.channels) == (self.width, self.height, 1));
         if !sizes_ok {
             return Err(bad("the slices and the mask do not match the grid".into()));
