@@ -14,6 +14,7 @@ mod fit;
 mod mix;
 mod poisson;
 mod poisson_demo;
+mod reference;
 mod render;
 mod scene;
 mod spectral;
@@ -41,6 +42,9 @@ enum Command {
     /// Precomputed Poisson kernels: reference, fit, solve, and the WoS baseline.
     #[command(subcommand)]
     Poisson(poisson::PoissonCommand),
+    /// Reference files of any pipeline: merging the parts of a sharded run.
+    #[command(subcommand)]
+    Reference(reference::ReferenceCommand),
     /// Fluorescent spectral materials: fitted spectra, hybrid operators, closed-form colours.
     #[command(subcommand)]
     Spectral(spectral::SpectralCommand),
@@ -76,6 +80,7 @@ fn run(cli: Cli) -> Result<(), GiloError> {
         Command::Mix(cmd) => mix::run(cmd),
         Command::Fit(cmd) => fit::run(cmd),
         Command::Poisson(cmd) => poisson::run(cmd),
+        Command::Reference(cmd) => reference::run(cmd),
         Command::Spectral(cmd) => spectral::run(cmd),
         Command::Env(cmd) => env::run(cmd),
         Command::Scene(cmd) => scene::run(cmd),
