@@ -193,12 +193,22 @@ fn parse_obj(bytes: &[u8], base: &Path) -> Result<Mesh> {
 /// Parses glTF JSON or GLB: every mesh primitive of the default scene (or the first), placed by
 /// its node's world transform; buffers from the GLB blob or files beside the glTF.
 fn parse_gltf(bytes: &[u8], base: &Path) -> Result<Mesh> {
-    let gltf = gltf::Gltf::from_slice(bytes).map_err(|e| GiloError::Format(format!("glTF: {e}")))?;
+    let bad = |e: gltf::Error| GiloError::Format(format!("glTF: {e}"));
+    let gltf::Gltf { document, blob } = gltf::Gltf::from_slice_without_validation(bytes).map_err(bad)?;
+    let json = document.into_json();
+    // gltf-json 1.4's validation indexes the accessor list with each primitive's accessors
+    // unchecked (a panic), so check them before it runs.
+    let accessors =
+        json.meshes.iter().flat_map(|m| &m.primitives).flat_map(|p| p.attributes.values().chain(&p.indices));
+    if accessors.into_iter().any(|a| a.value() >= json.accessors.len()) {
+        return Err(GiloError::Format("glTF: a primitive names an accessor that does not exist".into()));
+    }
+    let document = gltf::Document::from_json(json).map_err(bad)?;
     let mut buffers = Vec::new();
-    for buffer in gltf.document.buffers() {
+    for buffer in document.buffers() {
         let data = match buffer.source() {
             gltf::buffer::Source::Bin => {
-                gltf.blob.clone().ok_or_else(|| GiloError::Format("glTF: the GLB has no binary chunk".into()))?
+                blob.clone().ok_or_else(|| GiloError::Format("glTF: the GLB has no binary chunk".into()))?
             }
             gltf::buffer::Source::Uri(uri) if uri.starts_with("data:") => {
                 return Err(GiloError::Format("glTF: embedded data-URI buffers are not supported".into()));
@@ -212,10 +222,9 @@ fn parse_gltf(bytes: &[u8], base: &Path) -> Result<Mesh> {
         }
         buffers.push(data);
     }
-    let scene = gltf
-        .document
+    let scene = document
         .default_scene()
-        .or_else(|| gltf.document.scenes().next())
+        .or_else(|| document.scenes().next())
         .ok_or_else(|| GiloError::Format("glTF: no scene".into()))?;
     let mut mesh = Mesh::default();
     let mut had_normals = true;
@@ -245,6 +254,13 @@ fn parse_gltf(bytes: &[u8], base: &Path) -> Result<Mesh> {
                     .map(|it| it.map(|v| (normal_matrix * Vec3::from(v)).normalize_or(Vec3::Y).to_array()).collect())
                     .unwrap_or_default();
                 had_normals &= normals.len() == n;
+                // The gltf crate reaches `unreachable!` reading indices of a non-integer type.
+                if let Some(a) = prim.indices() {
+                    use gltf::accessor::DataType;
+                    if !matches!(a.data_type(), DataType::U8 | DataType::U16 | DataType::U32) {
+                        return Err(GiloError::Format(format!("glTF: indices of type {:?}", a.data_type())));
+                    }
+                }
                 let indices: Vec<u32> = match reader.read_indices() {
                     Some(i) => i.into_u32().collect(),
                     None => (0..n as u32).collect(),

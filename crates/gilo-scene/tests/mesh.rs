@@ -48,7 +48,27 @@ fn bad_meshes_are_clean_errors_naming_the_file() {
         ("empty.obj", b"v 0 0 0\nv 1 0 0\n".to_vec()),
         ("garbage.obj.zst", b"not zstd at all".to_vec()),
         ("notglb.glb", b"glTF\x02\x00\x00\x00".to_vec()),
+        // Inputs on which the gltf crate itself panics (found by tests/mutation.rs).
+        (
+            "missing_accessor.gltf",
+            br#"{"asset": {"version": "2.0"}, "scenes": [{"nodes": [0]}], "nodes": [{"mesh": 0}],
+                "meshes": [{"primitives": [{"attributes": {"POSITION": 2}}]}]}"#
+                .to_vec(),
+        ),
+        (
+            "float_indices.gltf",
+            br#"{"asset": {"version": "2.0"}, "scenes": [{"nodes": [0]}], "nodes": [{"mesh": 0}],
+                "buffers": [{"byteLength": 48, "uri": "float_indices.bin"}],
+                "bufferViews": [{"buffer": 0, "byteLength": 36}, {"buffer": 0, "byteOffset": 36, "byteLength": 12}],
+                "accessors": [
+                  {"bufferView": 0, "componentType": 5126, "count": 3, "type": "VEC3", "min": [0, 0, 0], "max": [1, 1, 0]},
+                  {"bufferView": 1, "componentType": 5126, "count": 3, "type": "SCALAR"}],
+                "meshes": [{"primitives": [{"attributes": {"POSITION": 0}, "indices": 1}]}]}"#
+                .to_vec(),
+        ),
     ];
+    let corners: [f32; 12] = [0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 1.0, 2.0];
+    temp("float_indices.bin", &corners.iter().flat_map(|v| v.to_le_bytes()).collect::<Vec<u8>>());
     for (name, bytes) in cases {
         let p = temp(name, &bytes);
         let err = Mesh::read(&p).expect_err(name).to_string();
