@@ -71,11 +71,13 @@ impl Mesh {
     }
 
     /// Area-weighted vertex normals, shared by vertices at the same position (so UV seams that
-    /// split a vertex do not crease the shading).
+    /// split a vertex do not crease the shading). Triangles with an index out of range are
+    /// skipped ([`Mesh::validate`] reports them).
     pub fn generate_smooth_normals(&mut self) {
         let mut by_position: std::collections::HashMap<[u32; 3], Vec3> = std::collections::HashMap::new();
         let key = |p: &[f32; 3]| p.map(f32::to_bits);
-        for t in &self.triangles {
+        let n = self.positions.len();
+        for t in self.triangles.iter().filter(|t| t.iter().all(|&i| (i as usize) < n)) {
             let [a, b, c] = t.map(|i| Vec3::from(self.positions[i as usize]));
             let face = (b - a).cross(c - a); // length = twice the area: area weighting
             for &i in t {
@@ -229,11 +231,15 @@ fn parse_gltf(bytes: &[u8], base: &Path) -> Result<Mesh> {
     let mut mesh = Mesh::default();
     let mut had_normals = true;
     let mut stack: Vec<(gltf::Node, Mat4)> = scene.nodes().map(|n| (n, Mat4::IDENTITY)).collect();
-    let mut visited = 0usize;
+    // glTF nodes form a forest: a node reached twice (a cycle, or two parents) is an error,
+    // which also bounds the walk by the node count.
+    let mut visited = vec![false; document.nodes().len()];
     while let Some((node, parent)) = stack.pop() {
-        visited += 1;
-        if visited > 1 << 20 {
-            return Err(GiloError::Format("glTF: the node graph is implausibly large or cyclic".into()));
+        if std::mem::replace(&mut visited[node.index()], true) {
+            return Err(GiloError::Format(format!(
+                "glTF: node {} is reached twice (the nodes are not a tree)",
+                node.index()
+            )));
         }
         let world = parent * Mat4::from_cols_array_2d(&node.transform().matrix());
         let normal_matrix = Mat3::from_mat4(world).inverse().transpose();

@@ -66,9 +66,36 @@ fn bad_meshes_are_clean_errors_naming_the_file() {
                 "meshes": [{"primitives": [{"attributes": {"POSITION": 0}, "indices": 1}]}]}"#
                 .to_vec(),
         ),
+        // An index past the vertices of a mesh without normals (smooth normals are generated).
+        (
+            "index_range.gltf",
+            br#"{"asset": {"version": "2.0"}, "scenes": [{"nodes": [0]}], "nodes": [{"mesh": 0}],
+                "buffers": [{"byteLength": 48, "uri": "triangle.bin"}],
+                "bufferViews": [{"buffer": 0, "byteLength": 36}, {"buffer": 0, "byteOffset": 36, "byteLength": 6}],
+                "accessors": [
+                  {"bufferView": 0, "componentType": 5126, "count": 3, "type": "VEC3", "min": [0, 0, 0], "max": [1, 1, 0]},
+                  {"bufferView": 1, "componentType": 5123, "count": 3, "type": "SCALAR"}],
+                "meshes": [{"primitives": [{"attributes": {"POSITION": 0}, "indices": 1}]}]}"#
+                .to_vec(),
+        ),
+        // A node that is its own child (refused on the second visit, not after a million).
+        (
+            "cycle.gltf",
+            br#"{"asset": {"version": "2.0"}, "scenes": [{"nodes": [0]}], "nodes": [{"mesh": 0, "children": [0]}],
+                "buffers": [{"byteLength": 48, "uri": "triangle.bin"}],
+                "bufferViews": [{"buffer": 0, "byteLength": 36}],
+                "accessors": [
+                  {"bufferView": 0, "componentType": 5126, "count": 3, "type": "VEC3", "min": [0, 0, 0], "max": [1, 1, 0]}],
+                "meshes": [{"primitives": [{"attributes": {"POSITION": 0}}]}]}"#
+                .to_vec(),
+        ),
     ];
     let corners: [f32; 12] = [0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 1.0, 2.0];
     temp("float_indices.bin", &corners.iter().flat_map(|v| v.to_le_bytes()).collect::<Vec<u8>>());
+    let indices = [0u16, 1, 7, 0, 0, 0];
+    let triangle: Vec<u8> =
+        corners[..9].iter().flat_map(|v| v.to_le_bytes()).chain(indices.iter().flat_map(|i| i.to_le_bytes())).collect();
+    temp("triangle.bin", &triangle);
     for (name, bytes) in cases {
         let p = temp(name, &bytes);
         let err = Mesh::read(&p).expect_err(name).to_string();
