@@ -367,14 +367,8 @@ const LOADERS: &[Loader] = &[
         name: "bispectral-csv",
         original: |dir| {
             let m = Bispectral::read(&repo_file("crates/gilo-spectral/data/HERPIORA.BFC")).expect("read HERPIORA");
-            let mut text = String::from("lambda_o,lambda_i,value\n");
-            for (o, lo) in m.emission.iter().enumerate() {
-                for (i, li) in m.excitation.iter().enumerate() {
-                    text += &format!("{lo},{li},{}\n", m.values[o * m.excitation.len() + i]);
-                }
-            }
             let path = dir.join("HERPIORA.csv");
-            std::fs::write(&path, text).expect("write the matrix CSV");
+            std::fs::write(&path, m.to_csv()).expect("write the matrix CSV");
             Some(path)
         },
         load: |p| judge(p, Bispectral::read(p), check_bispectral),

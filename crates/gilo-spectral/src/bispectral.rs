@@ -95,6 +95,17 @@ impl Bispectral {
         .map_err(|e| e.in_file(path))
     }
 
+    /// The matrix as the CSV that [`parse_matrix_csv`] reads: a header, then one
+    /// `lambda_o,lambda_i,value` row per cell, emission-major.
+    pub fn to_csv(&self) -> String {
+        let mut csv = String::from("lambda_o,lambda_i,value\n");
+        let cells = self.emission.iter().flat_map(|lo| self.excitation.iter().map(move |li| (lo, li)));
+        for ((lo, li), v) in cells.zip(&self.values) {
+            csv.push_str(&format!("{lo},{li},{v}\n"));
+        }
+        csv
+    }
+
     /// `(λ, reflectance)` on the wavelengths that both grids share.
     pub fn diagonal(&self) -> Vec<(f64, f64)> {
         let n = self.excitation.len();
@@ -189,8 +200,15 @@ pub fn parse_matrix_csv(name: String, text: &str) -> Result<Bispectral> {
         g.dedup_by(|a, b| (*a - *b).abs() < LAMBDA_EPS);
     }
     let n = excitation.len();
-    if emission.len().saturating_mul(n) > 1 << 22 {
-        return Err(GiloError::Format("the matrix grid is implausibly large".into()));
+    // Each (λo, λi) appears once, so the grid has as many cells as the file has rows: checked
+    // before the grid is allocated, as a few distinct wavelengths would otherwise claim
+    // rows² cells.
+    if emission.len().saturating_mul(n) != t.len() {
+        return Err(GiloError::Format(format!(
+            "{} rows cannot cover the {}×{n} grid of their wavelengths once each",
+            t.len(),
+            emission.len()
+        )));
     }
     let mut values = vec![f64::NAN; emission.len() * n];
     let find = |g: &[f64], x: f64| g.iter().position(|&v| (v - x).abs() < LAMBDA_EPS);

@@ -50,17 +50,16 @@ fn malformed_bfc_files_give_errors_not_panics() {
 #[test]
 fn csv_matrix_reads_the_same_material_as_its_bfc() {
     let m = herpiora();
-    let mut csv = String::from("lambda_o,lambda_i,value\n");
-    for (o, lo) in m.emission.iter().enumerate() {
-        for (i, li) in m.excitation.iter().enumerate() {
-            csv.push_str(&format!("{lo},{li},{}\n", m.values[o * m.excitation.len() + i]));
-        }
-    }
+    let csv = m.to_csv();
     let c = parse_matrix_csv("HERPIORA".into(), &csv).unwrap();
     assert_eq!((c.emission, c.excitation, c.values), (m.emission.clone(), m.excitation.clone(), m.values.clone()));
     assert!(parse_matrix_csv("x".into(), &csv.replacen("0.0430503", "NaN", 1)).is_err());
     let missing: String = csv.lines().take(100).collect::<Vec<_>>().join("\n");
     assert!(parse_matrix_csv("x".into(), &missing).is_err(), "an incomplete grid must be rejected");
+    // 2000 rows on a diagonal name a 2000×2000 grid: refused before 4M cells are allocated.
+    let sparse: String = (0..2000).map(|k| format!("{0},{0},0.5\n", 300.0 + 0.25 * k as f64)).collect();
+    let e = parse_matrix_csv("x".into(), &sparse).unwrap_err().to_string();
+    assert!(e.contains("2000 rows"), "{e}");
 }
 
 #[test]
