@@ -50,6 +50,15 @@ fn decode_raw(path: &Path) -> Result<(png::OutputInfo, Vec<u32>)> {
     dec.set_transformations(png::Transformations::IDENTITY);
     let mut reader = dec.read_info().map_err(png_error)?;
     let size = reader.output_buffer_size().ok_or_else(|| png_error("image too large"))?;
+    // Deflate expands at most about 1032:1 and the row filters add nothing, so a header that
+    // declares more than that of the file's size is refused before its buffer is allocated.
+    let file_len = usize::try_from(std::fs::metadata(path)?.len()).unwrap_or(usize::MAX);
+    if size > file_len.saturating_mul(1032) {
+        let (w, h) = (reader.info().width, reader.info().height);
+        return Err(png_error(format!(
+            "the {w}x{h} header declares {size} bytes, more than this {file_len}-byte file holds"
+        )));
+    }
     let mut buf = vec![0u8; size];
     let info = reader.next_frame(&mut buf).map_err(png_error)?;
     let per_pixel = info.color_type.samples();
@@ -111,4 +120,26 @@ pub fn read_mask_png(path: &Path) -> Result<MaskImage> {
         }
     })();
     r.map_err(|e| e.in_file(path))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_header_larger_than_the_file_holds_is_refused_before_allocating() {
+        let dir = std::env::temp_dir().join(format!("gilo-png-header-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("huge.png");
+        // A valid header (CRC included) for 60000×60000 RGB8, and an empty zlib stream as data.
+        let mut enc = png::Encoder::new(BufWriter::new(File::create(&path).unwrap()), 60_000, 60_000);
+        enc.set_color(png::ColorType::Rgb);
+        enc.set_depth(png::BitDepth::Eight);
+        let mut writer = enc.write_header().unwrap();
+        writer.write_chunk(png::chunk::IDAT, &[0x78, 0x9c, 0x03, 0x00, 0x00, 0x00, 0x00, 0x01]).unwrap();
+        drop(writer);
+        let e = read_png(&path).unwrap_err().to_string();
+        assert!(e.contains("declares"), "{e}");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 }
