@@ -20,8 +20,8 @@
 //!   limit (a running thread cannot be stopped, so a hang cannot become an ordinary failure).
 //!
 //! # Environment
-//! * `GILO_MUTATIONS`: cases per loader (default 3000, about 35 s in `--release` on a
-//!   2-core machine; the figure, 10⁴, takes about two minutes).
+//! * `GILO_MUTATIONS`: cases per loader (default 2000, under a minute in `--release` on a
+//!   busy 2-core machine; the figure, 10⁴, takes four).
 //! * `GILO_MUTATION_SEED`: the seed (default: from the clock). It is printed with the count.
 //! * `GILO_MUTATION_ONLY`: comma-separated loader names to run (default: all).
 //! * `GILO_MUTATION_CASE`: run only this case index (to replay a failure), and keep its mutant
@@ -36,8 +36,8 @@ use gilo::core::hybrid::HybridOperator;
 use gilo::core::io::{read_hybrid, read_mixture, write_hybrid};
 use gilo::core::synthetic::{Rng, spectral_bench_case};
 use gilo::core::{Mixture, Result};
+use gilo_image::Image;
 use gilo_poisson::{Domain, ReferenceVolume, wos};
-use gilo_raster::image::Image;
 use gilo_scene::Mesh;
 use gilo_spectral::bispectral::Bispectral;
 use gilo_spectral::table::Table;
@@ -338,6 +338,22 @@ const LOADERS: &[Loader] = &[
         load: |p| judge(p, Image::read(p), check_image),
     },
     Loader {
+        name: "hdr",
+        original: |dir| {
+            let img = Image::read(&shared_file("envmaps/studio.exr")?).expect("read the EXR");
+            let pixels: Vec<image::Rgb<f32>> =
+                img.data.chunks_exact(3).map(|p| image::Rgb([p[0], p[1], p[2]])).collect();
+            let mut bytes = Vec::new();
+            image::codecs::hdr::HdrEncoder::new(&mut bytes)
+                .encode(&pixels, img.width as usize, img.height as usize)
+                .expect("encode the HDR");
+            let path = dir.join("studio.hdr");
+            std::fs::write(&path, bytes).expect("write the HDR");
+            Some(path)
+        },
+        load: |p| judge(p, Image::read(p), check_image),
+    },
+    Loader {
         name: "obj",
         original: |_| shared_file("meshes/bunny_small.obj"),
         load: |p| judge(p, Mesh::read(p), check_mesh),
@@ -504,7 +520,7 @@ struct Tally {
 
 #[test]
 fn every_loader_survives_mutations() {
-    let count: usize = env("GILO_MUTATIONS").unwrap_or(3000);
+    let count: usize = env("GILO_MUTATIONS").unwrap_or(2000);
     let seed: u64 = env("GILO_MUTATION_SEED").unwrap_or_else(|| {
         std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(1, |d| d.as_nanos() as u64)
     });

@@ -1,12 +1,12 @@
 //! EXR read/write (linear f32; half and u32 samples are converted on read).
 
-use super::Image;
+use crate::Image;
 use exr::prelude::*;
 use gilo_core::{GiloError, Result};
 use std::path::Path;
 
 /// Channel names written for C = 1..=4 channels.
-pub fn channel_names(channels: usize) -> &'static [&'static str] {
+fn channel_names(channels: usize) -> &'static [&'static str] {
     match channels {
         1 => &["Y"],
         2 => &["R", "G"],
@@ -19,7 +19,8 @@ fn exr_error(e: exr::error::Error) -> GiloError {
     GiloError::Format(format!("EXR: {e}"))
 }
 
-pub(super) fn write_exr(img: &Image, path: &Path) -> Result<()> {
+/// The EXR file bytes of `img` (f32 samples, lossless compression).
+pub(crate) fn encode_exr(img: &Image) -> Result<Vec<u8>> {
     let (w, h, c) = (img.width as usize, img.height as usize, img.channels);
     let list: Vec<AnyChannel<FlatSamples>> = channel_names(c)
         .iter()
@@ -35,7 +36,9 @@ pub(super) fn write_exr(img: &Image, path: &Path) -> Result<()> {
         Encoding::SMALL_LOSSLESS,
         AnyChannels::sort(SmallVec::from_vec(list)),
     );
-    exr::prelude::Image::from_layer(layer).write().to_file(path).map_err(exr_error)
+    let mut bytes = std::io::Cursor::new(Vec::new());
+    exr::prelude::Image::from_layer(layer).write().to_buffered(&mut bytes).map_err(exr_error)?;
+    Ok(bytes.into_inner())
 }
 
 /// The most that `compression` can expand a file's bytes: 1 uncompressed, 64 for RLE (two bytes
@@ -80,7 +83,8 @@ fn check_declared_size(path: &Path) -> Result<()> {
     Ok(())
 }
 
-pub(super) fn read_exr(path: &Path) -> Result<Image> {
+/// Reads the first valid layer of an EXR at its largest resolution.
+pub(crate) fn read_exr(path: &Path) -> Result<Image> {
     check_declared_size(path)?;
     let image = read()
         .no_deep_data()
@@ -129,8 +133,8 @@ mod tests {
         let dir = std::env::temp_dir().join(format!("gilo-exr-window-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         let path = dir.join("window.exr");
-        write_exr(&Image::zeros(8, 4, 3), &path).unwrap();
-        let original = std::fs::read(&path).unwrap();
+        let original = encode_exr(&Image::zeros(8, 4, 3)).unwrap();
+        std::fs::write(&path, &original).unwrap();
         assert!(check_declared_size(&path).is_ok() && read_exr(&path).is_ok());
         // The box2i value follows "dataWindow\0box2i\0" and its 4-byte size: x0, y0, x1, y1.
         let key = b"dataWindow\0box2i\0";
