@@ -149,10 +149,12 @@ pub fn parse_bfc(name: String, text: &str) -> Result<Bispectral> {
     if !(ostep > 0.0 && istep > 0.0 && o1 >= o0 && (1.0..=4096.0).contains(&ncols) && ncols.fract() == 0.0) {
         return Err(GiloError::Format(format!("bad grid line {spec:?}")));
     }
-    let nrows = ((o1 - o0) / ostep).round() as usize + 1;
-    if nrows > 4096 {
-        return Err(GiloError::Format(format!("{nrows} emission rows is implausible")));
+    // Checked as a float: a huge span would saturate the cast and overflow the `+ 1`.
+    let steps = ((o1 - o0) / ostep).round();
+    if !steps.is_finite() || steps >= 4096.0 {
+        return Err(GiloError::Format(format!("{steps} + 1 emission rows is implausible")));
     }
+    let nrows = steps as usize + 1;
     let emission = grid(o0, o1, ostep);
     let excitation: Vec<f64> = (0..ncols as usize).map(|k| i0 + k as f64 * istep).collect();
     let listed = numbers(lines[header].trim_start_matches("r:c:"), header)?;

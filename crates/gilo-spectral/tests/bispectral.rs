@@ -33,12 +33,15 @@ fn malformed_bfc_files_give_errors_not_panics() {
     with_nan[header + 2] = &nan_row;
     let mut bad_grid = lines.clone();
     bad_grid[header - 1] = "380\t780\t10\t49\t300";
+    let mut endless_grid = lines.clone();
+    endless_grid[header - 1] = "380\t1e300\t1e-300\t49\t300\t10";
     let cases = [
         ("truncated", join(&lines[..header + 10])),
         ("no header", join(&lines[..header])),
         ("short row", join(&no_values)),
         ("NaN", join(&with_nan)),
         ("bad grid line", join(&bad_grid)),
+        ("endless grid", join(&endless_grid)),
         ("empty", String::new()),
         ("binary", "\u{0}\u{1}r:c:\u{7}".into()),
     ];
