@@ -21,7 +21,7 @@
 //!
 //! # Environment
 //! * `GILO_MUTATIONS`: cases per loader (default 2000, under a minute in `--release` on a
-//!   busy 2-core machine; the figure, 10⁴, takes four).
+//!   busy 2-core machine; the figure, 10⁴, takes about three minutes).
 //! * `GILO_MUTATION_SEED`: the seed (default: from the clock). It is printed with the count.
 //! * `GILO_MUTATION_ONLY`: comma-separated loader names to run (default: all).
 //! * `GILO_MUTATION_CASE`: run only this case index (to replay a failure), and keep its mutant
