@@ -95,6 +95,17 @@ impl Bispectral {
         .map_err(|e| e.in_file(path))
     }
 
+    /// The matrix as the CSV that [`parse_matrix_csv`] reads: a header, then one
+    /// `lambda_o,lambda_i,value` row per cell, emission-major.
+    pub fn to_csv(&self) -> String {
+        let mut csv = String::from("lambda_o,lambda_i,value\n");
+        let cells = self.emission.iter().flat_map(|lo| self.excitation.iter().map(move |li| (lo, li)));
+        for ((lo, li), v) in cells.zip(&self.values) {
+            csv.push_str(&format!("{lo},{li},{v}\n"));
+        }
+        csv
+    }
+
     /// `(λ, reflectance)` on the wavelengths that both grids share.
     pub fn diagonal(&self) -> Vec<(f64, f64)> {
         let n = self.excitation.len();
@@ -138,10 +149,12 @@ pub fn parse_bfc(name: String, text: &str) -> Result<Bispectral> {
     if !(ostep > 0.0 && istep > 0.0 && o1 >= o0 && (1.0..=4096.0).contains(&ncols) && ncols.fract() == 0.0) {
         return Err(GiloError::Format(format!("bad grid line {spec:?}")));
     }
-    let nrows = ((o1 - o0) / ostep).round() as usize + 1;
-    if nrows > 4096 {
-        return Err(GiloError::Format(format!("{nrows} emission rows is implausible")));
+    // Checked as a float: a huge span would saturate the cast and overflow the `+ 1`.
+    let steps = ((o1 - o0) / ostep).round();
+    if !steps.is_finite() || steps >= 4096.0 {
+        return Err(GiloError::Format(format!("{steps} + 1 emission rows is implausible")));
     }
+    let nrows = steps as usize + 1;
     let emission = grid(o0, o1, ostep);
     let excitation: Vec<f64> = (0..ncols as usize).map(|k| i0 + k as f64 * istep).collect();
     let listed = numbers(lines[header].trim_start_matches("r:c:"), header)?;
@@ -189,8 +202,15 @@ pub fn parse_matrix_csv(name: String, text: &str) -> Result<Bispectral> {
         g.dedup_by(|a, b| (*a - *b).abs() < LAMBDA_EPS);
     }
     let n = excitation.len();
-    if emission.len().saturating_mul(n) > 1 << 22 {
-        return Err(GiloError::Format("the matrix grid is implausibly large".into()));
+    // Each (λo, λi) appears once, so the grid has as many cells as the file has rows: checked
+    // before the grid is allocated, as a few distinct wavelengths would otherwise claim
+    // rows² cells.
+    if emission.len().saturating_mul(n) != t.len() {
+        return Err(GiloError::Format(format!(
+            "{} rows cannot cover the {}×{n} grid of their wavelengths once each",
+            t.len(),
+            emission.len()
+        )));
     }
     let mut values = vec![f64::NAN; emission.len() * n];
     let find = |g: &[f64], x: f64| g.iter().position(|&v| (v - x).abs() < LAMBDA_EPS);
