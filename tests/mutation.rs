@@ -37,7 +37,7 @@ use gilo::core::io::{read_hybrid, read_mixture, write_hybrid};
 use gilo::core::synthetic::{Rng, spectral_bench_case};
 use gilo::core::{Mixture, Result};
 use gilo_image::Image;
-use gilo_poisson::{Domain, ReferenceVolume, wos};
+use gilo_poisson::{Domain, ReferenceVolume};
 use gilo_scene::Mesh;
 use gilo_spectral::bispectral::Bispectral;
 use gilo_spectral::table::Table;
@@ -49,7 +49,7 @@ use std::sync::atomic::{AtomicUsize, Ordering::Relaxed};
 use std::sync::{Mutex, MutexGuard, Once, PoisonError};
 use std::time::{Duration, Instant};
 
-#[allow(dead_code)] // only `kitchen` is used here
+// Only `kitchen` is used here (the module allows its own unused items).
 #[path = "../crates/gilo-scene/tests/common/mod.rs"]
 mod scene_data;
 
@@ -399,7 +399,9 @@ const LOADERS: &[Loader] = &[
         original: |dir| {
             let path = dir.join("star.reference.safetensors");
             let star = Domain::builtin("star").expect("the star domain");
-            wos::harmonic_measure(&star, 12, 10, 8, 16, 5).and_then(|r| r.save(&path)).expect("write the reference");
+            gilo_poisson::reference::harmonic_measure(&star, 12, 10, 8, 16, 5)
+                .and_then(|r| r.save(&path))
+                .expect("write the reference");
             Some(path)
         },
         load: |p| judge(p, ReferenceVolume::load(p), check_reference),
