@@ -43,53 +43,18 @@ pub fn random_kernel(rng: &mut Rng, n: usize, nx: usize, ny: usize, channels: us
     m
 }
 
-/// Gauss–Legendre nodes and weights on [-1, 1] (Newton iteration on P_n).
-pub fn gauss_legendre(n: usize) -> (Vec<f64>, Vec<f64>) {
-    let mut x = vec![0.0; n];
-    let mut w = vec![0.0; n];
-    for i in 0..n {
-        let mut z = (std::f64::consts::PI * (i as f64 + 0.75) / (n as f64 + 0.5)).cos();
-        for _ in 0..100 {
-            let (mut p0, mut p1) = (1.0, z);
-            for k in 2..=n {
-                let p2 = ((2 * k - 1) as f64 * z * p1 - (k - 1) as f64 * p0) / k as f64;
-                p0 = p1;
-                p1 = p2;
-            }
-            let dp = n as f64 * (z * p1 - p0) / (z * z - 1.0);
-            let dz = p1 / dp;
-            z -= dz;
-            if dz.abs() < 1e-16 {
-                let dp = {
-                    let (mut p0, mut p1) = (1.0, z);
-                    for k in 2..=n {
-                        let p2 = ((2 * k - 1) as f64 * z * p1 - (k - 1) as f64 * p0) / k as f64;
-                        p0 = p1;
-                        p1 = p2;
-                    }
-                    n as f64 * (z * p1 - p0) / (z * z - 1.0)
-                };
-                x[i] = z;
-                w[i] = 2.0 / ((1.0 - z * z) * dp * dp);
-                break;
-            }
-        }
-    }
-    (x, w)
-}
-
 /// Composite tensor-product Gauss–Legendre quadrature of `f` over the box [lo, hi]:
 /// `panels` panels of `order` nodes per axis.
 pub fn integrate_box(f: &mut dyn FnMut(&[f64]) -> f64, lo: &[f64], hi: &[f64], panels: usize, order: usize) -> f64 {
     let d = lo.len();
-    let (gx, gw) = gauss_legendre(order);
+    let rule = gilo_core::quadrature::gauss_legendre(order);
     let mut nodes: Vec<Vec<(f64, f64)>> = Vec::with_capacity(d);
     for k in 0..d {
         let h = (hi[k] - lo[k]) / panels as f64;
         let mut axis = Vec::with_capacity(panels * order);
         for p in 0..panels {
             let c = lo[k] + (p as f64 + 0.5) * h;
-            for (x, w) in gx.iter().zip(&gw) {
+            for (x, w) in &rule {
                 axis.push((c + 0.5 * h * x, 0.5 * h * w));
             }
         }

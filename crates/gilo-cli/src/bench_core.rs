@@ -1,10 +1,10 @@
 //! `gilo bench core`: pairs per second of apply, engine against the plain O(I·J) loop, with and
 //! without culling, all measured in one run (the ratios are what to compare on a noisy machine).
 
-use crate::args::median_seconds;
 use clap::Args;
 use gilo_core::synthetic::apply_bench_case;
 use gilo_core::{CullPolicy, GiloError, ops, reference};
+use gilo_report::{median_seconds, write_json};
 use serde_json::json;
 
 /// Options of `gilo bench core`.
@@ -31,7 +31,7 @@ pub fn run(a: BenchCoreArgs) -> Result<(), GiloError> {
     for (nx, ny) in [(2, 1), (2, 2)] {
         let (k, g) = apply_bench_case(nx, ny, a.kernel_lobes, a.input_lobes, 7)?;
         let pairs = (k.len() * g.len()) as f64;
-        let naive_s = median_seconds(a.repeats.min(3), || reference::apply_naive(&k, &g).map(drop))?;
+        let naive_s = median_seconds(a.repeats.min(3), || reference::apply_naive(&k, &g).map(drop))?.1;
         let variants = [
             ("engine", CullPolicy::NONE),
             ("cull-mass 1e-9", CullPolicy { mass_eps: Some(1e-9), sigma_k: None }),
@@ -50,7 +50,8 @@ pub fn run(a: BenchCoreArgs) -> Result<(), GiloError> {
             let s = median_seconds(a.repeats, || {
                 kept = ops::apply(&k, &g, &policy)?.1.pairs_kept;
                 Ok(())
-            })?;
+            })?
+            .1;
             println!("{case:<8} {label:<14} {pairs:>12.3e} {:>14.3e} {:>10.2} {kept:>10}", pairs / s, naive_s / s);
             rows.push(json!({"case": case, "variant": label, "pairs": pairs, "pairs_per_s": pairs / s, "speedup_vs_naive": naive_s / s, "kept": kept}));
         }
@@ -58,7 +59,7 @@ pub fn run(a: BenchCoreArgs) -> Result<(), GiloError> {
     }
     println!("threads: {}", rayon_threads());
     if let Some(path) = a.json {
-        crate::args::write_json(&path, &json!({"bench": "core apply", "rows": rows}))?;
+        write_json(&path, &json!({"bench": "core apply", "rows": rows}))?;
     }
     Ok(())
 }

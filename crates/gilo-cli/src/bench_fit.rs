@@ -87,7 +87,7 @@ pub fn run(a: BenchFitArgs) -> Result<(), GiloError> {
         write_report(dir, &table)?;
     }
     if let Some(p) = a.json {
-        crate::args::write_json(
+        gilo_report::write_json(
             &p,
             &json!({"bench": "fit quality", "size": a.size, "iterations": a.iters, "rows": rows}),
         )?;
@@ -97,32 +97,36 @@ pub fn run(a: BenchFitArgs) -> Result<(), GiloError> {
 
 /// Plots PSNR and relative L2 against floats for fit and baseline, and time against PSNR.
 fn write_report(dir: &std::path::Path, table: &[(String, gilo_fit::quality::QualityRow)]) -> Result<(), GiloError> {
-    use gilo_fit::report::{svg_plot, write_html};
+    use gilo_report::html::write_html;
+    use gilo_report::plot::{Axes, Scale, Series, svg_plot};
     std::fs::create_dir_all(dir).map_err(|e| GiloError::Io(e).in_file(dir))?;
     let mut names: Vec<&String> = table.iter().map(|(n, _)| n).collect();
     names.dedup();
-    let series =
-        |f: &dyn Fn(&gilo_fit::quality::QualityRow) -> (f64, f64), suffix: &str| -> Vec<(String, Vec<(f64, f64)>)> {
-            names
-                .iter()
-                .map(|n| (format!("{n} {suffix}"), table.iter().filter(|(m, _)| m == *n).map(|(_, r)| f(r)).collect()))
-                .collect()
-        };
+    // One colour per map; the baseline shares its map's colour.
+    let series = |f: &dyn Fn(&gilo_fit::quality::QualityRow) -> (f64, f64), suffix: &str| -> Vec<Series> {
+        names
+            .iter()
+            .enumerate()
+            .map(|(k, n)| {
+                let points = table.iter().filter(|(m, _)| m == *n).map(|(_, r)| f(r)).collect();
+                Series::line(format!("{n} {suffix}").trim_end(), points, k)
+            })
+            .collect()
+    };
     let mut psnr = series(&|r| (r.floats as f64, r.fit_psnr_log1p), "fit");
     psnr.extend(series(&|r| (r.floats as f64, r.baseline_psnr_log1p), "baseline"));
     let mut rel = series(&|r| (r.floats as f64, r.fit_rel_l2), "fit");
     rel.extend(series(&|r| (r.floats as f64, r.baseline_rel_l2), "baseline"));
     let speed = series(&|r| (r.seconds, r.fit_psnr_log1p), "");
-    let as_ref = |v: &[(String, Vec<(f64, f64)>)]| v.iter().map(|(n, s)| (n.clone(), s.clone())).collect::<Vec<_>>();
-    let draw = |title: &str, x: &str, y: &str, v: &[(String, Vec<(f64, f64)>)], log: bool| {
-        let owned = as_ref(v);
-        let borrowed: Vec<(&str, Vec<(f64, f64)>)> = owned.iter().map(|(n, s)| (n.as_str(), s.clone())).collect();
-        svg_plot(title, x, y, &borrowed, log)
-    };
+    let axes = |x_label, y_label, y| Axes { x_label, y_label, x: Scale::Linear, y };
     let figures = [
-        draw("PSNR of ln(1+x) against stored floats", "floats", "dB", &psnr, false),
-        draw("Relative L2 of linear radiance against stored floats", "floats", "rel L2", &rel, true),
-        draw("Speed against error: fit time and PSNR", "seconds", "dB", &speed, false),
+        svg_plot("PSNR of ln(1+x) against stored floats", axes("floats", "dB", Scale::Linear), &psnr),
+        svg_plot("Relative L2 of linear radiance against stored floats", axes("floats", "rel L2", Scale::Log), &rel),
+        svg_plot(
+            "Speed against error: fit time and PSNR",
+            Axes { x_label: "seconds", y_label: "dB", x: Scale::Log, y: Scale::Linear },
+            &speed,
+        ),
     ];
     let rows: Vec<(String, String)> = table
         .iter()

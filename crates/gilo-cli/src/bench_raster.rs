@@ -1,10 +1,11 @@
 //! `gilo bench raster`: lobes/s and Gaussian-pixel evaluations/s of the rasteriser's CPU path,
 //! against a naive every-lobe-every-pixel loop and against the GPU pipeline, in one run.
 
-use crate::args::{parse_list, write_json};
+use crate::args::parse_list;
 use clap::Args;
 use gilo_core::GiloError;
 use gilo_raster::bench::{BenchOptions, summary};
+use gilo_report::write_json;
 use std::path::PathBuf;
 
 /// Options of `gilo bench raster`.

@@ -1,7 +1,6 @@
 //! `gilo bench spectral`: ns per call of the fixed-size spectral path (`gilo_core::small`)
 //! against the general path (`HybridOperator`, `stochastic`), on one core, in one run.
 
-use crate::args::median_seconds;
 use clap::Args;
 use gilo_core::GiloError;
 use gilo_core::hybrid::HybridOperator;
@@ -10,6 +9,7 @@ use gilo_core::small::{
 };
 use gilo_core::stochastic::sample_hybrid_apply;
 use gilo_core::synthetic::{Rng, spectral_bench_case};
+use gilo_report::median_seconds;
 use serde_json::json;
 use std::hint::black_box;
 
@@ -41,7 +41,7 @@ fn measure(a: &BenchSpectralArgs) -> Result<(), GiloError> {
     lobes1_from_mixture(&input, &mut g)?;
     let calls = a.calls.max(1);
     let ns = |f: &mut dyn FnMut() -> Result<(), GiloError>| -> Result<f64, GiloError> {
-        Ok(median_seconds(a.repeats, || (0..calls).try_for_each(|_| f()))? * 1e9 / calls as f64)
+        Ok(median_seconds(a.repeats, || (0..calls).try_for_each(|_| f()))?.1 * 1e9 / calls as f64)
     };
     let mut out1 = vec![Lobe1::default(); small.output_len(g.len())];
     let (n_off, n_diag) = small.compose_lens(&small);

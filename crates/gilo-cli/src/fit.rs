@@ -5,11 +5,13 @@ use clap::{Args, Subcommand};
 use gilo_core::io::write_mixture;
 use gilo_core::{GiloError, Mixture};
 use gilo_fit::fit::{Budget, Evaluation, FitConfig, Fitter, Outcome, checkpoint_path};
-use gilo_fit::report::{self, svg_plot};
 use gilo_fit::slicer::{ImageSlicer, Slicer, VolumeSlicer};
 use gilo_fit::tone::Tone;
 use gilo_image::Image;
 use gilo_raster::render::Backend;
+use gilo_report::html::write_html;
+use gilo_report::plot::{Axes, Scale, Series, svg_plot};
+use gilo_report::write_json;
 use indicatif::{ProgressBar, ProgressStyle};
 use serde_json::json;
 use std::path::{Path, PathBuf};
@@ -294,11 +296,20 @@ fn write_report(fitter: &Fitter, o: &FitOptions, eval: &Evaluation, seconds: f64
     let psnr_curve: Vec<(f64, f64)> = h.iter().filter_map(|p| p.psnr.map(|v| (p.iteration as f64, v))).collect();
     let lobes_psnr: Vec<(f64, f64)> = h.iter().filter_map(|p| p.psnr.map(|v| (p.lobes as f64, v))).collect();
     let lobes_rel: Vec<(f64, f64)> = h.iter().filter_map(|p| p.rel_l2.map(|v| (p.lobes as f64, v))).collect();
+    let axes = |x_label, y_label, y| Axes { x_label, y_label, x: Scale::Linear, y };
     let figures = [
-        svg_plot("Training loss", "iteration", "L1 + λ D-SSIM", &[("loss", loss)], true),
-        svg_plot("PSNR", "iteration", "dB", &[("PSNR", psnr_curve)], false),
-        svg_plot("Error against model size", "lobes", "PSNR (dB)", &[("fit", lobes_psnr)], false),
-        svg_plot("Linear error against model size", "lobes", "relative L2", &[("fit", lobes_rel)], true),
+        svg_plot("Training loss", axes("iteration", "L1 + λ D-SSIM", Scale::Log), &[Series::line("loss", loss, 0)]),
+        svg_plot("PSNR", axes("iteration", "dB", Scale::Linear), &[Series::line("PSNR", psnr_curve, 0)]),
+        svg_plot(
+            "Error against model size",
+            axes("lobes", "PSNR (dB)", Scale::Linear),
+            &[Series::line("fit", lobes_psnr, 0)],
+        ),
+        svg_plot(
+            "Linear error against model size",
+            axes("lobes", "relative L2", Scale::Log),
+            &[Series::line("fit", lobes_rel, 0)],
+        ),
     ];
     let rows = vec![
         ("lobes".to_string(), fitter.state().params.len().to_string()),
@@ -307,7 +318,7 @@ fn write_report(fitter: &Fitter, o: &FitOptions, eval: &Evaluation, seconds: f64
         ("iterations".into(), fitter.state().iteration.to_string()),
         ("time (s)".into(), format!("{seconds:.2}")),
     ];
-    report::write_html(
+    write_html(
         &dir.join("report.html"),
         "gilo fit",
         &figures,
@@ -318,7 +329,7 @@ fn write_report(fitter: &Fitter, o: &FitOptions, eval: &Evaluation, seconds: f64
         ],
         &rows,
     )?;
-    report::write_json(
+    write_json(
         &dir.join("report.json"),
         &json!({"lobes": fitter.state().params.len(), "psnr_db": eval.psnr_db, "rel_l2": eval.rel_l2, "seconds": seconds,
                 "iterations": fitter.state().iteration, "config": fitter.state().config, "history": h}),

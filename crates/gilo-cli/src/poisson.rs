@@ -1,6 +1,6 @@
 //! `gilo poisson ...`: precomputed Poisson kernels for 2D Dirichlet problems (the paper's §5.1).
 
-use crate::args::{parse_size, write_json};
+use crate::args::parse_size;
 use clap::{Args, Subcommand};
 use gilo_core::io::{read_mixture, write_mixture};
 use gilo_core::{CullPolicy, GiloError};
@@ -11,6 +11,7 @@ use gilo_poisson::kernel::{finish_kernel, fit_config, kernel_domain, kernel_slic
 use gilo_poisson::solve::solve;
 use gilo_poisson::wos::WosOptions;
 use gilo_poisson::{Domain, ReferenceVolume, wos};
+use gilo_report::write_json;
 use serde_json::json;
 use std::path::{Path, PathBuf};
 

@@ -1,12 +1,12 @@
 //! `gilo spectral fit-spectrum|fit-material|colour|bias-table`: spectra and fluorescent
 //! materials as Gaussian mixtures, and their closed-form colours.
 
-use crate::args::write_json;
 use clap::{Args, Subcommand};
 use gilo_core::hybrid::HybridOperator;
 use gilo_core::io::{read_hybrid, read_mixture, write_hybrid, write_mixture};
 use gilo_core::{GiloError, Mixture};
 use gilo_fit::curve::CurveBudget;
+use gilo_report::write_json;
 use gilo_spectral::bias::{BIAS_ILLUMINANTS, BiasRow, Illuminant, bias_rows, markdown};
 use gilo_spectral::bispectral::Bispectral;
 use gilo_spectral::colour::{EMBEDDED_ILLUMINANTS, cmf_table, embedded_illuminant};
@@ -257,10 +257,7 @@ fn colour(a: ColourArgs) -> Result<(), GiloError> {
 
 fn bias_table(a: BiasTableArgs) -> Result<(), GiloError> {
     let materials: Vec<Bispectral> = if a.materials.is_empty() {
-        vec![gilo_spectral::bispectral::parse_bfc(
-            "HERPIORA".into(),
-            include_str!("../../gilo-spectral/data/HERPIORA.BFC"),
-        )?]
+        vec![gilo_spectral::bispectral::parse_bfc("HERPIORA".into(), gilo_spectral::HERPIORA_BFC)?]
     } else {
         a.materials.iter().map(|p| Bispectral::read(p)).collect::<Result<_, _>>()?
     };
@@ -294,7 +291,7 @@ fn bias_table(a: BiasTableArgs) -> Result<(), GiloError> {
             &dir.join("table.json"),
             &serde_json::to_value(&rows).map_err(|e| GiloError::Format(e.to_string()))?,
         )?;
-        crate::args::write_text(&dir.join("table.md"), &table)?;
+        gilo_core::io::write_atomically(&dir.join("table.md"), table.as_bytes())?;
     }
     Ok(())
 }

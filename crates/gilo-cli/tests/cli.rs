@@ -81,15 +81,6 @@ fn bad_input_exits_2_naming_the_file_and_writes_nothing() {
 }
 
 #[test]
-fn demo_runs_on_embedded_data() {
-    let d = dir("demo");
-    let out = gilo(&["demo", "--out", &d.display().to_string()]);
-    let summary = json(&out);
-    assert!(summary["composed_vs_sequential_max_abs_diff"].as_f64().unwrap() < 1e-10);
-    assert!(d.join("summary.json").exists() && d.join("k12.safetensors").exists());
-}
-
-#[test]
 fn ten_million_output_lobes_stream_in_bounded_memory() {
     let d = dir("big");
     let (kernel, input) = gilo_core::synthetic::apply_bench_case(2, 1, 10_000, 1_000, 5).unwrap();

@@ -13,6 +13,7 @@ pub mod linalg;
 pub mod mixture;
 pub mod ops;
 mod pairwise;
+pub mod quadrature;
 pub mod reference;
 pub mod small;
 pub mod stochastic;

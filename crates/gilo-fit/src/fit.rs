@@ -8,11 +8,11 @@
 
 use crate::adam::{Adam, AdamConfig, ParamGroup, Schedule};
 use crate::density;
+use crate::history::HistoryPoint;
 use crate::init::initial_mixture;
 use crate::loss::{ImageShape, LossKind, Mask, loss};
 use crate::merge::{RunnallsOptions, Target, reduce_runnalls};
 use crate::params::{Group, MixtureGrad, Params};
-use crate::report::HistoryPoint;
 use crate::slice::{slice_backward, slice_forward};
 use crate::slicer::{Slice, Slicer};
 use crate::tone::Tone;

@@ -1,37 +1,20 @@
 //! Image quality figures and the equal-float baseline that a fit must beat.
 //!
 //! - `psnr_log1p`: PSNR of `ln(1 + max(x, 0))` with the reference's peak, the HDR-friendly figure.
-//! - `rel_l2`: `‖x − y‖₂ / ‖y‖₂` of linear radiance.
+//! - relative L2 (`gilo_image::metrics::rel_l2`): `‖x − y‖₂ / ‖y‖₂` of linear radiance.
 //! - [`equal_float_baseline`]: the image box-downsampled to the largest grid with the same aspect
 //!   that stores at most the given number of floats, then bilinearly upsampled back (pixel-centre
 //!   aligned, clamped at the borders).
 
 use gilo_core::{GiloError, Result};
-use gilo_image::Image;
-
-fn same_shape(a: &Image, b: &Image) -> Result<()> {
-    if (a.width, a.height, a.channels) != (b.width, b.height, b.channels) {
-        return Err(GiloError::Dimension("images differ in size or channels".into()));
-    }
-    Ok(())
-}
+use gilo_image::{Image, metrics};
 
 /// PSNR (dB) of `ln(1 + max(x, 0))` between `x` and the reference `y`, peak = max of the reference.
 pub fn psnr_log1p(x: &Image, y: &Image) -> Result<f64> {
-    same_shape(x, y)?;
-    let t = |v: f32| (v.max(0.0) as f64).ln_1p();
-    let peak = y.data.iter().fold(0.0f64, |p, &v| p.max(t(v)));
-    let mse =
-        x.data.iter().zip(&y.data).map(|(&a, &b)| (t(a) - t(b)).powi(2)).sum::<f64>() / y.data.len().max(1) as f64;
-    Ok(10.0 * (peak * peak / mse.max(1e-300)).log10())
-}
-
-/// Relative L2 error `‖x − y‖ / ‖y‖` of linear values.
-pub fn rel_l2(x: &Image, y: &Image) -> Result<f64> {
-    same_shape(x, y)?;
-    let num: f64 = x.data.iter().zip(&y.data).map(|(&a, &b)| (a as f64 - b as f64).powi(2)).sum();
-    let den: f64 = y.data.iter().map(|&b| (b as f64).powi(2)).sum();
-    Ok((num / den.max(1e-300)).sqrt())
+    let t = |im: &Image| Image { data: im.data.iter().map(|&v| v.max(0.0).ln_1p()).collect(), ..im.clone() };
+    let (tx, ty) = (t(x), t(y));
+    let peak = ty.data.iter().fold(0.0f32, |p, &v| p.max(v));
+    metrics::psnr(&tx, &ty, f64::from(peak), None)
 }
 
 /// Floats stored by a 2D mixture of `lobes` lobes with C channels: C weights + 2 mean + 3 cov.
@@ -193,10 +176,10 @@ pub fn compare_with_baseline(
         lobes: m.len(),
         floats,
         fit_psnr_log1p: psnr_log1p(&fitted, image)?,
-        fit_rel_l2: rel_l2(&fitted, image)?,
+        fit_rel_l2: metrics::rel_l2(&fitted, image, None)?,
         baseline_grid: grid,
         baseline_psnr_log1p: psnr_log1p(&base, image)?,
-        baseline_rel_l2: rel_l2(&base, image)?,
+        baseline_rel_l2: metrics::rel_l2(&base, image, None)?,
         seconds,
         sun_lobe_distance_px: compact_lobe_near_peak(image, &m, 3.0),
         has_sun: has_sun(image),

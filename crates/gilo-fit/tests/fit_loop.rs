@@ -247,7 +247,7 @@ fn hdr_plateaus_are_fitted_without_overshoot() {
     let mut fitter = Fitter::new(&slicer, cfg, Backend::Cpu).unwrap();
     fitter.run(None, &no_stop(), &mut |_| {}).unwrap();
     let fitted = fitter.render_slice(0).unwrap();
-    let rel = gilo_fit::quality::rel_l2(&fitted, &reference).unwrap();
+    let rel = gilo_image::metrics::rel_l2(&fitted, &reference, None).unwrap();
     let peak_box =
         (10..18).flat_map(|x| (8..13).map(move |y| (x, y))).map(|(x, y)| fitted.data[y * w + x]).fold(0.0f32, f32::max);
     eprintln!("linear rel L2 {rel:.4}, plateau peak {peak_box:.1}");

@@ -60,10 +60,17 @@ pub fn srgb_to_linear(s: f32) -> f32 {
     if s <= 0.040_45 { s / 12.92 } else { ((s + 0.055) / 1.055).powf(2.4) }
 }
 
-/// Scalar samples to RGB8 by the rules above.
+/// Scalar samples to RGB8 by the rules above, over the samples' own range.
 pub fn colour_map_scalar(values: &[f32]) -> Vec<u8> {
     let finite = values.iter().copied().filter(|v| v.is_finite());
     let (lo, hi) = finite.fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), v| (a.min(v), b.max(v)));
+    colour_map_range(values, lo, hi)
+}
+
+/// Scalar samples to RGB8 over a given range `[lo, hi]`, so that several images share one
+/// scale: diverging over `[−m, m]`, `m = max(|lo|, |hi|)`, when `lo < 0`, else viridis over
+/// `[lo, hi]` (values outside are clamped).
+pub fn colour_map_range(values: &[f32], lo: f32, hi: f32) -> Vec<u8> {
     let mut out = Vec::with_capacity(values.len() * 3);
     if lo < 0.0 {
         let m = lo.abs().max(hi.abs()).max(f32::MIN_POSITIVE);

@@ -82,8 +82,20 @@ impl Image {
     pub fn write(&self, path: &Path) -> Result<()> {
         let bytes = match extension(path).as_deref() {
             Some("exr") => exr_io::encode_exr(self),
-            Some("png") => png_io::encode_png_preview(self),
+            Some("png") => png_io::encode_png_preview(self, None),
             _ => Err(GiloError::InvalidArgument("output must end in .exr or .png".into())),
+        };
+        bytes.map_err(|e| e.in_file(path)).and_then(|b| write_atomically(path, &b))
+    }
+
+    /// Writes a `.png` preview of a scalar image colour-mapped over `[lo, hi]` (see
+    /// [`colour_map_range`](crate::colormap::colour_map_range)), so that several images share
+    /// one scale; atomically.
+    pub fn write_png_range(&self, path: &Path, lo: f32, hi: f32) -> Result<()> {
+        let bytes = match (extension(path).as_deref(), self.channels) {
+            (Some("png"), 1) => png_io::encode_png_preview(self, Some([lo, hi])),
+            (Some("png"), c) => Err(GiloError::InvalidArgument(format!("a scale applies to 1 channel, not {c}"))),
+            _ => Err(GiloError::InvalidArgument("a scaled preview must end in .png".into())),
         };
         bytes.map_err(|e| e.in_file(path)).and_then(|b| write_atomically(path, &b))
     }

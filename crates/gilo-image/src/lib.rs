@@ -10,6 +10,8 @@
 //! * [`Frame`]: the pixel grid over a world rectangle, pixel (i, j) at
 //!   `(x0 + (i+½)hx, y0 + (j+½)hy)`; [`Filter`]: point or box-equivalent pixel footprint.
 //!
+//! * [`metrics`]: MSE, PSNR, relative L2 and norm ratios, over all pixels or a mask.
+//!
 //! Errors name the file (`path: problem`).
 
 pub mod colormap;
@@ -17,6 +19,7 @@ mod exr_io;
 mod grid;
 mod hdr_io;
 mod image;
+pub mod metrics;
 mod png_io;
 
 pub use grid::{Filter, Frame, MAX_SIDE};

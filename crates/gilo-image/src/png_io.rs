@@ -1,6 +1,6 @@
 //! PNG preview output, PNG input (sRGB → linear) and PNG patch masks.
 
-use crate::colormap::{colour_map_scalar, exposure, srgb_to_linear, srgb8};
+use crate::colormap::{colour_map_range, colour_map_scalar, exposure, srgb_to_linear, srgb8};
 use crate::{Image, MaskImage};
 use gilo_core::{GiloError, Result};
 use std::fs::File;
@@ -11,11 +11,16 @@ fn png_error(e: impl std::fmt::Display) -> GiloError {
     GiloError::Format(format!("PNG: {e}"))
 }
 
-/// The preview bytes: RGB8 for C ≠ 4, RGBA8 for C = 4 (alpha clamped linearly).
-fn preview(img: &Image) -> (Vec<u8>, png::ColorType) {
+/// The preview bytes: RGB8 for C ≠ 4, RGBA8 for C = 4 (alpha clamped linearly). Scalar data
+/// is colour-mapped over `range`, or over its own range when `None`.
+fn preview(img: &Image, range: Option<[f32; 2]>) -> (Vec<u8>, png::ColorType) {
     let c = img.channels;
     if c == 1 {
-        return (colour_map_scalar(&img.data), png::ColorType::Rgb);
+        let rgb = match range {
+            Some([lo, hi]) => colour_map_range(&img.data, lo, hi),
+            None => colour_map_scalar(&img.data),
+        };
+        return (rgb, png::ColorType::Rgb);
     }
     let k = exposure(&img.data, c);
     let out_c = if c == 4 { 4 } else { 3 };
@@ -33,8 +38,8 @@ fn preview(img: &Image) -> (Vec<u8>, png::ColorType) {
 }
 
 /// The bytes of an 8-bit PNG preview of `img` (see [`preview`]).
-pub(crate) fn encode_png_preview(img: &Image) -> Result<Vec<u8>> {
-    let (samples, ct) = preview(img);
+pub(crate) fn encode_png_preview(img: &Image, range: Option<[f32; 2]>) -> Result<Vec<u8>> {
+    let (samples, ct) = preview(img, range);
     let mut bytes = Vec::new();
     let mut enc = png::Encoder::new(&mut bytes, img.width, img.height);
     enc.set_color(ct);

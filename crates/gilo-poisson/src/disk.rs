@@ -87,25 +87,17 @@ pub fn closed_form_image_tabulated(samples: &[f64], width: u32, height: u32) -> 
     Image::from_data(width, height, 1, data)
 }
 
+/// One flag per pixel of the W×H grid on [`BBOX`]: whether its centre lies within `radius` of
+/// the origin.
+pub fn within(width: u32, height: u32, radius: f64) -> Result<Vec<bool>> {
+    let grid = Frame::new(width, height, BBOX)?;
+    Ok((0..grid.pixels()).map(|p| grid.centre_of(p)).map(|c| c[0].hypot(c[1]) <= radius).collect())
+}
+
 /// Relative L2 error `‖u − exact‖ / ‖exact‖` over the pixels of the W×H grid on [`BBOX`] whose
 /// centres lie within `radius` of the origin (the r ≤ 0.95 metric).
 pub fn rel_l2_within(u: &Image, exact: &Image, radius: f64) -> Result<f64> {
-    if (u.width, u.height, u.channels) != (exact.width, exact.height, exact.channels) || u.channels != 1 {
-        return Err(gilo_core::GiloError::InvalidArgument(format!(
-            "rel_l2_within: a {}x{}x{} image against a {}x{}x{} reference",
-            u.width, u.height, u.channels, exact.width, exact.height, exact.channels
-        )));
-    }
-    let grid = Frame::new(u.width, u.height, BBOX)?;
-    let (mut num, mut den) = (0.0, 0.0);
-    for p in 0..grid.pixels() {
-        let c = grid.centre_of(p);
-        if c[0].hypot(c[1]) <= radius {
-            num += (f64::from(u.data[p]) - f64::from(exact.data[p])).powi(2);
-            den += f64::from(exact.data[p]).powi(2);
-        }
-    }
-    Ok((num / den.max(f64::MIN_POSITIVE)).sqrt())
+    gilo_image::metrics::rel_l2(u, exact, Some(&within(u.width, u.height, radius)?))
 }
 
 #[cfg(test)]

@@ -14,11 +14,13 @@
 //!   (Haar top-K, K 1D Gaussians per vertex; the paper's Fig. 9).
 //! * [`boundary`], [`kernel`], [`solve`]: boundary values as 1D mixtures, the 3D kernel fit, and
 //!   the closed-form solve with culling and the interior mask; [`inverse`]: boundary values from a
-//!   target solution, through the differentiable solve.
+//!   target solution, through the differentiable solve; [`demo`]: the experiment of
+//!   `gilo poisson demo` and of the Poisson section of `gilo demo`.
 
 pub mod baselines;
 pub mod boundary;
 mod bvh;
+pub mod demo;
 pub mod disk;
 pub mod domain;
 pub mod inverse;

@@ -9,34 +9,10 @@ use std::sync::OnceLock;
 /// Nodes per panel.
 const NODES: usize = 10;
 
-/// The `NODES`-point Gauss–Legendre rule on `[−1, 1]`: nodes are the roots of `P_n`, found by
-/// Newton's method from `cos(π(i + ¾)/(n + ½))`, weights `w_i = 2/((1 − x_i²) P_n'(x_i)²)`.
-fn rule() -> &'static [(f64, f64); NODES] {
-    static RULE: OnceLock<[(f64, f64); NODES]> = OnceLock::new();
-    RULE.get_or_init(|| {
-        let n = NODES;
-        let mut out = [(0.0, 0.0); NODES];
-        for (i, o) in out.iter_mut().enumerate() {
-            let mut x = (std::f64::consts::PI * (i as f64 + 0.75) / (n as f64 + 0.5)).cos();
-            let mut dp = 1.0;
-            for _ in 0..100 {
-                let (mut p0, mut p1) = (1.0, x);
-                for k in 2..=n {
-                    let p2 = ((2 * k - 1) as f64 * x * p1 - (k - 1) as f64 * p0) / k as f64;
-                    p0 = p1;
-                    p1 = p2;
-                }
-                dp = n as f64 * (x * p1 - p0) / (x * x - 1.0);
-                let dx = p1 / dp;
-                x -= dx;
-                if dx.abs() < 1e-16 {
-                    break;
-                }
-            }
-            *o = (x, 2.0 / ((1.0 - x * x) * dp * dp));
-        }
-        out
-    })
+/// The `NODES`-point Gauss–Legendre rule on `[−1, 1]`, computed once.
+fn rule() -> &'static [(f64, f64)] {
+    static RULE: OnceLock<Vec<(f64, f64)>> = OnceLock::new();
+    RULE.get_or_init(|| gilo_core::quadrature::gauss_legendre(NODES))
 }
 
 fn panel(f: &mut impl FnMut(f64) -> f64, a: f64, b: f64) -> f64 {

@@ -14,7 +14,7 @@ use gilo_spectral::reflected::{DenseSetup, Method, closed_form_colour};
 use gilo_spectral::spectrum_fit::{DEFAULT_CMF_LOBES, ILLUMINANT_BUDGET, fit_cmf, fit_columns};
 
 fn main() -> Result<()> {
-    let material = parse_bfc("HERPIORA".into(), include_str!("../data/HERPIORA.BFC"))?;
+    let material = parse_bfc("HERPIORA".into(), gilo_spectral::HERPIORA_BFC)?;
     let measured = MeasuredOperator::new(&material);
     let fit = fit_material(&measured, &MaterialFitOptions::default())?;
     println!(

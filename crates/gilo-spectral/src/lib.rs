@@ -18,3 +18,6 @@ pub mod measured;
 pub mod reflected;
 pub mod spectrum_fit;
 pub mod table;
+
+/// The embedded measured fluorescent material: the HERPIORA BFC-450 matrix (see `data/README.md`).
+pub const HERPIORA_BFC: &str = include_str!("../data/HERPIORA.BFC");

@@ -1,0 +1,214 @@
+//! Accuracy on unseen boundary values, WoS speed against error, and the disk's narrow spikes.
+
+use super::{DomainRun, pct};
+use crate::boundary::{SpanValues, held_out_cases, spike_cases};
+use crate::{disk, wos};
+use gilo_core::{CullPolicy, GiloError, Result};
+use gilo_image::{Image, metrics};
+use gilo_raster::render::Backend;
+use gilo_report::plot::{Series, speed_against_error};
+use gilo_report::{HtmlPage, median_seconds};
+use serde::Serialize;
+use serde_json::{Value, json};
+
+/// One WoS run of the speed-against-error sweep.
+#[derive(Debug, Clone, Serialize)]
+pub struct WosPoint {
+    /// Walks per pixel.
+    pub walks: u32,
+    /// Wall time, seconds.
+    pub seconds: f64,
+    /// Relative L2 against the reference.
+    pub rel_l2: f64,
+}
+
+/// The accuracy of one unseen boundary condition, and what WoS needs to match it.
+#[derive(Debug, Clone, Serialize)]
+pub struct CaseResult {
+    /// Case name.
+    pub case: String,
+    /// Our relative L2 against the reference.
+    pub rel_l2: f64,
+    /// The reference's own relative noise (0 for the closed form).
+    pub reference_noise: f64,
+    /// Time of the reference, seconds.
+    pub reference_seconds: f64,
+    /// Our solve time (median of 5), seconds.
+    pub solve_seconds: f64,
+    /// Output lobes of our solve.
+    pub output_lobes: usize,
+    /// The WoS sweep, fewest walks first.
+    pub wos: Vec<WosPoint>,
+    /// Walks per pixel WoS needs for our error (extrapolated).
+    pub wos_walks_for_equal_error: f64,
+    /// WoS time for our error, seconds (extrapolated).
+    pub wos_seconds_for_equal_error: f64,
+    /// WoS time for our error over our solve time.
+    pub equal_error_time_ratio: f64,
+    /// `(caption, path relative to the page)` of the case's images.
+    pub images: Vec<(String, String)>,
+}
+
+/// `|a − b|` per sample.
+fn abs_diff(a: &Image, b: &Image) -> Result<Image> {
+    let data = a.data.iter().zip(&b.data).map(|(x, y)| (x - y).abs()).collect();
+    Image::from_data(a.width, a.height, a.channels, data)
+}
+
+impl DomainRun<'_> {
+    /// Every held-out case at the demo size: our error and time, the WoS sweep and its
+    /// equal-error extrapolation, and the images (written under the page folder).
+    pub fn accuracy(&self) -> Result<Vec<CaseResult>> {
+        let size = self.config.size;
+        let mask = self.mask(size)?;
+        let (&w_first, &w_max) = match (self.config.wos_walks.first(), self.config.wos_walks.last()) {
+            (Some(a), Some(b)) => (a, b),
+            _ => return Err(GiloError::InvalidArgument("the demo needs at least one WoS walk count".into())),
+        };
+        let mut out = Vec::new();
+        for (k, (case, g)) in held_out_cases()?.into_iter().enumerate() {
+            let r = self.reference(&g, size, &mask)?;
+            let (ours, t_ours) = median_seconds(5, || self.solve(&g, size, &CullPolicy::NONE, Backend::Cpu))?;
+            let err = metrics::rel_l2(&ours.image, &r.image, Some(&mask))?;
+            let values = SpanValues::new(&g, &self.domain.z_spans())?;
+            let f = |z: f64| values.eval(z);
+            let (mut sweep, mut first) = (Vec::new(), None);
+            for &walks in &self.config.wos_walks {
+                let s = wos::solve(&self.domain, &f, size, size, walks, 100 + u64::from(walks))?;
+                let e = metrics::rel_l2(&s.image, &r.image, Some(&mask))?;
+                sweep.push(WosPoint { walks, seconds: s.stats.seconds, rel_l2: e });
+                first.get_or_insert(s.image);
+            }
+            let last = &sweep[sweep.len() - 1];
+            let e_wos = (last.rel_l2.powi(2) - r.noise.powi(2)).max(0.0).sqrt();
+            let e_target = (err * err - r.noise * r.noise).max(1e-6).sqrt();
+            let walks_equal = f64::from(w_max) * (e_wos / e_target).powi(2);
+            let t_equal = last.seconds * walks_equal / f64::from(w_max);
+            let wos_image = first.ok_or_else(|| GiloError::InvalidArgument("empty WoS sweep".into()))?;
+            let (e_ours, e_wos_img) = (abs_diff(&ours.image, &r.image)?, abs_diff(&wos_image, &r.image)?);
+            // One scale per row: the solutions over the reference's range, both errors over
+            // [0, 10% of the reference's peak], so the images can be compared by eye.
+            let (lo, hi) = r.image.data.iter().fold((0.0f32, 0.0f32), |(a, b), v| (a.min(*v), b.max(*v)));
+            let (u_range, e_range) = ([lo, hi], [0.0, 0.1 * r.image.max_abs()]);
+            let tag = format!("case{k}");
+            let images = vec![
+                (
+                    format!("ours ({:.2} ms)", 1e3 * t_ours),
+                    self.write_image(&ours.image, &format!("{tag}_ours.png"), u_range)?,
+                ),
+                (
+                    format!("WoS {w_first} walk/px ({:.3} s)", sweep[0].seconds),
+                    self.write_image(&wos_image, &format!("{tag}_wos.png"), u_range)?,
+                ),
+                (
+                    format!("reference ({})", self.reference_label()),
+                    self.write_image(&r.image, &format!("{tag}_reference.png"), u_range)?,
+                ),
+                (
+                    format!("|ours − reference| (max {:.3})", e_ours.max_abs()),
+                    self.write_image(&e_ours, &format!("{tag}_error_ours.png"), e_range)?,
+                ),
+                (
+                    format!("|WoS − reference| (max {:.3})", e_wos_img.max_abs()),
+                    self.write_image(&e_wos_img, &format!("{tag}_error_wos.png"), e_range)?,
+                ),
+            ];
+            out.push(CaseResult {
+                case: case.to_string(),
+                rel_l2: err,
+                reference_noise: r.noise,
+                reference_seconds: r.seconds,
+                solve_seconds: t_ours,
+                output_lobes: ours.output.len(),
+                wos: sweep,
+                wos_walks_for_equal_error: walks_equal,
+                wos_seconds_for_equal_error: t_equal,
+                equal_error_time_ratio: t_equal / t_ours,
+                images,
+            });
+        }
+        Ok(out)
+    }
+
+    /// Adds the accuracy table, the speed-against-error plot and each case's images to `page`.
+    pub fn accuracy_section(&self, cases: &[CaseResult], page: &mut HtmlPage) {
+        let metric = if self.is_disk() { "r ≤ 0.95" } else { "interior" };
+        let w_first = self.config.wos_walks.first().copied().unwrap_or(1);
+        page.subheading(&format!(
+            "{}: accuracy on unseen boundary values ({}², {metric}, kernel of {} lobes)",
+            self.name,
+            self.config.size,
+            self.kernel.len()
+        ));
+        let rows: Vec<Vec<String>> = cases
+            .iter()
+            .map(|c| {
+                vec![
+                    c.case.clone(),
+                    pct(c.rel_l2),
+                    pct(c.reference_noise),
+                    format!("{:.2} ms", 1e3 * c.solve_seconds),
+                    format!("{:.3} s / {}", c.wos[0].seconds, pct(c.wos[0].rel_l2)),
+                    format!("{:.0}", c.wos_walks_for_equal_error),
+                    format!("{:.1} s", c.wos_seconds_for_equal_error),
+                    format!("{:.0}×", c.equal_error_time_ratio),
+                ]
+            })
+            .collect();
+        let wos_first = format!("WoS {w_first} walk/px");
+        page.table(
+            &[
+                "case",
+                "ours rel L2",
+                "reference noise",
+                "ours solve",
+                &wos_first,
+                "WoS walks for our error",
+                "WoS time for our error",
+                "time ratio",
+            ],
+            &rows,
+        );
+        let mut series = Vec::new();
+        for (k, c) in cases.iter().enumerate() {
+            series.push(Series::line(
+                &format!("WoS, {}", c.case),
+                c.wos.iter().map(|w| (w.seconds, w.rel_l2)).collect(),
+                k,
+            ));
+            series.push(Series::points(&format!("ours, {}", c.case), vec![(c.solve_seconds, c.rel_l2)], k));
+        }
+        page.figures(&[speed_against_error(&format!("{}: speed against error", self.name), &series)]);
+        page.paragraph(
+            "Images per case share one colour scale: the solutions that of the reference (viridis, or blue–white–red \
+             for signed values), both error maps 0 to 10% of the reference's peak. Pixels outside the domain are 0.",
+        );
+        for c in cases {
+            let images: Vec<(String, &str)> =
+                c.images.iter().map(|(cap, src)| (format!("{}: {cap}", c.case), src.as_str())).collect();
+            let refs: Vec<(&str, &str)> = images.iter().map(|(a, b)| (a.as_str(), *b)).collect();
+            page.images(&refs);
+        }
+    }
+
+    /// The disk's narrow spikes at the demo size and at twice it (between the reference's pixels).
+    pub(super) fn spikes(&self, page: &mut HtmlPage) -> Result<Value> {
+        let sizes = [self.config.size, 2 * self.config.size];
+        let (mut rows, mut out) = (Vec::new(), Vec::new());
+        for (case, g) in spike_cases()? {
+            let mut row = vec![case.to_string()];
+            let values = SpanValues::new(&g, &self.domain.z_spans())?;
+            for size in sizes {
+                let exact = disk::closed_form_image(&|z: f64| values.eval(z), size, size)?;
+                let ours = self.solve(&g, size, &CullPolicy::NONE, Backend::Cpu)?;
+                let err = disk::rel_l2_within(&ours.image, &exact, 0.95)?;
+                row.push(pct(err));
+                out.push(json!({"case": case, "size": size, "rel_l2": err}));
+            }
+            rows.push(row);
+        }
+        page.subheading(&format!("{}: narrow spikes (σ = 0.025) against the closed form, r ≤ 0.95", self.name));
+        page.table(&["case", &format!("{}²", sizes[0]), &format!("{}²", sizes[1])], &rows);
+        Ok(json!(out))
+    }
+}
