@@ -70,7 +70,6 @@ fn inverse_recovers_boundary_values_from_a_target_solution() {
     let (kernel, domain) = (ring_kernel(), Domain::builtin("disk").unwrap());
     let truth = boundary(&[(1.0, 0.25, 0.06), (-0.5, 0.6, 0.05), (0.7, 0.97, 0.04)]);
     let target = solve(&kernel, &truth, &domain, (48, 48), &CullPolicy::NONE, Backend::Cpu).unwrap().image;
-    let den: f64 = target.data.iter().map(|b| (*b as f64).powi(2)).sum();
     let mut previous = f64::INFINITY;
     for iterations in [0, 60] {
         let start = std::time::Instant::now();
@@ -80,8 +79,7 @@ fn inverse_recovers_boundary_values_from_a_target_solution() {
         let seconds = start.elapsed().as_secs_f64();
         assert_eq!(history.len(), iterations + 1);
         let got = solve(&kernel, &g, &domain, (48, 48), &CullPolicy::NONE, Backend::Cpu).unwrap().image;
-        let num: f64 = got.data.iter().zip(&target.data).map(|(a, b)| (*a as f64 - *b as f64).powi(2)).sum();
-        let rel = (num / den).sqrt();
+        let rel = gilo_image::metrics::rel_l2(&got, &target, None).unwrap();
         println!("inverse: rel L2 of u {rel:.4} after {iterations} Adam iterations in {seconds:.2} s");
         assert!(rel < 0.06, "u matches the target: {rel}");
         // Refinement keeps the best parameters seen, so it never loses to the least-squares start.
