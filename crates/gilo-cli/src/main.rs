@@ -9,11 +9,14 @@ mod bench_raster;
 mod bench_scene;
 mod bench_spectral;
 mod demo;
+mod env;
 mod fit;
 mod mix;
 mod poisson;
 mod poisson_demo;
+mod reference;
 mod render;
+mod scene;
 mod spectral;
 
 use clap::{Parser, Subcommand};
@@ -39,9 +42,18 @@ enum Command {
     /// Precomputed Poisson kernels: reference, fit, solve, and the WoS baseline.
     #[command(subcommand)]
     Poisson(poisson::PoissonCommand),
+    /// Reference files of any pipeline: merging the parts of a sharded run.
+    #[command(subcommand)]
+    Reference(reference::ReferenceCommand),
     /// Fluorescent spectral materials: fitted spectra, hybrid operators, closed-form colours.
     #[command(subcommand)]
     Spectral(spectral::SpectralCommand),
+    /// Environment maps: equirect ↔ octahedral conversion that conserves ∫L dω.
+    #[command(subcommand)]
+    Env(env::EnvCommand),
+    /// Meshes for the PRT and spectral pipelines: lightmap atlases and the CPU reference render.
+    #[command(subcommand)]
+    Scene(scene::SceneCommand),
     /// Measured speed summaries (ratios within one run).
     #[command(subcommand)]
     Bench(BenchCommand),
@@ -68,7 +80,10 @@ fn run(cli: Cli) -> Result<(), GiloError> {
         Command::Mix(cmd) => mix::run(cmd),
         Command::Fit(cmd) => fit::run(cmd),
         Command::Poisson(cmd) => poisson::run(cmd),
+        Command::Reference(cmd) => reference::run(cmd),
         Command::Spectral(cmd) => spectral::run(cmd),
+        Command::Env(cmd) => env::run(cmd),
+        Command::Scene(cmd) => scene::run(cmd),
         Command::Bench(BenchCommand::Core(a)) => bench_core::run(a),
         Command::Bench(BenchCommand::Fit(a)) => bench_fit::run(a),
         Command::Bench(BenchCommand::Raster(a)) => bench_raster::run(a),

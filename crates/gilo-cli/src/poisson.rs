@@ -2,15 +2,18 @@
 
 use crate::args::parse_size;
 use clap::{Args, Subcommand};
+use gilo_core::io::Shard;
 use gilo_core::io::{read_mixture, write_mixture};
 use gilo_core::{CullPolicy, GiloError};
 use gilo_fit::fit::{FitConfig, checkpoint_path};
 use gilo_image::Filter;
 use gilo_poisson::boundary::{SpanValues, read_boundary};
 use gilo_poisson::kernel::{finish_kernel, fit_config, kernel_domain, kernel_slicer};
+use gilo_poisson::reference::{ReferenceSpec, harmonic_measure_part};
 use gilo_poisson::solve::solve;
 use gilo_poisson::wos::WosOptions;
 use gilo_poisson::{Domain, ReferenceVolume, wos};
+use gilo_raster::Backend;
 use gilo_report::write_json;
 use serde_json::json;
 use std::path::{Path, PathBuf};
@@ -71,11 +74,15 @@ pub struct ReferenceArgs {
     walks: u32,
     /// What a pixel holds: `pixel`, its average (walks start uniformly over the pixel box, and
     /// the fit uses the pixel filter), or `point`, the value at its centre.
-    #[arg(long, default_value = "pixel")]
+    #[arg(long, value_enum, default_value_t = Filter::Pixel)]
     footprint: Filter,
     /// Seed.
     #[arg(long, default_value_t = 1)]
     seed: u64,
+    /// Compute and write only part K of N (pixels p with p mod N = K); `gilo reference merge`
+    /// joins the N parts into the file an unsharded run writes.
+    #[arg(long, value_name = "K/N")]
+    shard: Option<Shard>,
     /// Output reference file (.safetensors).
     #[arg(short, long)]
     output: PathBuf,
@@ -106,9 +113,9 @@ pub struct FitArgs {
     /// Seed.
     #[arg(long, default_value_t = 1)]
     seed: u64,
-    /// auto | gpu | cpu.
-    #[arg(long, default_value = "cpu")]
-    backend: String,
+    /// Where the rasteriser runs.
+    #[arg(long, value_enum, default_value_t = Backend::default())]
+    backend: Backend,
     /// Output kernel (.json or .safetensors); the checkpoint sits beside it.
     #[arg(short, long)]
     output: PathBuf,
@@ -138,9 +145,9 @@ pub struct SolveArgs {
     /// The paper's K-σ overlap test.
     #[arg(long, allow_hyphen_values = true)]
     cull_sigma: Option<f64>,
-    /// auto | gpu | cpu.
-    #[arg(long, default_value = "cpu")]
-    backend: String,
+    /// Where the rasteriser runs.
+    #[arg(long, value_enum, default_value_t = Backend::default())]
+    backend: Backend,
     /// Output image (.exr linear; a colour-mapped .png preview is written beside it).
     #[arg(short, long)]
     output: PathBuf,
@@ -177,20 +184,31 @@ fn write_with_preview(image: &gilo_image::Image, output: &Path) -> Result<(), Gi
     Ok(())
 }
 
+/// `gilo poisson reference`: the whole reference, or part `--shard K/N` of it.
+fn reference(a: ReferenceArgs) -> Result<(), GiloError> {
+    let domain = Domain::load(&a.domain)?;
+    let options = WosOptions::for_domain(&domain).with_footprint(a.footprint);
+    let spec = ReferenceSpec { width: a.res, height: a.res, z_bins: a.z_bins, walks: a.walks, seed: a.seed, options };
+    let start = std::time::Instant::now();
+    let part = harmonic_measure_part(&domain, &spec, a.shard.unwrap_or(Shard::WHOLE))?;
+    let seconds = start.elapsed().as_secs_f64();
+    let counts = gilo_poisson::WosCounts::from_map(&part.counts)?;
+    match a.shard {
+        Some(_) => part.write(&a.output)?,
+        None => gilo_core::io::ReferenceSet { shard: None, ..part }.write(&a.output)?,
+    }
+    println!(
+        "{}",
+        json!({"walks_per_second": counts.walks as f64 / seconds.max(1e-12), "steps_per_walk": counts.steps_per_walk(),
+               "seconds": seconds, "capped": counts.capped, "shard": a.shard.map(|s| s.to_string())})
+    );
+    Ok(())
+}
+
 /// Runs one `gilo poisson` subcommand.
 pub fn run(cmd: PoissonCommand) -> Result<(), GiloError> {
     match cmd {
-        PoissonCommand::Reference(a) => {
-            let domain = Domain::load(&a.domain)?;
-            let opts = WosOptions::for_domain(&domain).with_footprint(a.footprint);
-            let r = wos::harmonic_measure_with(&domain, a.res, a.res, a.z_bins, a.walks, a.seed, &opts)?;
-            r.save(&a.output)?;
-            println!(
-                "{}",
-                json!({"walks_per_second": r.stats.walks_per_second(), "steps_per_walk": r.stats.steps_per_walk(),
-                                  "seconds": r.stats.seconds, "capped": r.stats.capped})
-            );
-        }
+        PoissonCommand::Reference(a) => reference(a)?,
         PoissonCommand::Fit(a) => {
             gilo_core::io::Format::from_path(&a.output)?;
             let domain = Domain::load(&a.domain)?;
@@ -206,8 +224,7 @@ pub fn run(cmd: PoissonCommand) -> Result<(), GiloError> {
             }
             let config = FitConfig { checkpoint_every: a.checkpoint_every, ..fit_config(budget, a.iters, a.seed) };
             let slicer = kernel_slicer(&reference)?;
-            let (fitter, seconds) =
-                crate::fit::run_with_checkpoints(&slicer, &config, a.backend.parse()?, &a.output, a.resume)?;
+            let (fitter, seconds) = crate::fit::run_with_checkpoints(&slicer, &config, a.backend, &a.output, a.resume)?;
             let (kernel, eval) = finish_kernel(&fitter, &domain, &reference)?;
             write_mixture(&a.output, &kernel)?;
             let _ = std::fs::remove_file(checkpoint_path(&a.output));
@@ -223,7 +240,7 @@ pub fn run(cmd: PoissonCommand) -> Result<(), GiloError> {
             let g = read_boundary(&a.boundary, &domain.z_spans())?;
             let policy = CullPolicy { mass_eps: a.cull_mass, sigma_k: a.cull_sigma };
             policy.check()?;
-            let s = solve(&kernel, &g, &domain, parse_size(&a.size)?, &policy, a.backend.parse()?)?;
+            let s = solve(&kernel, &g, &domain, parse_size(&a.size)?, &policy, a.backend)?;
             write_with_preview(&s.image, &a.output)?;
             println!(
                 "{}",
@@ -239,7 +256,10 @@ pub fn run(cmd: PoissonCommand) -> Result<(), GiloError> {
             let (w, h) = parse_size(&a.size)?;
             let s = wos::solve(&domain, &f, w, h, a.walks, a.seed)?;
             write_with_preview(&s.image, &a.output)?;
-            write_json(&a.output.with_extension("json"), &json!({"seconds": s.stats.seconds, "walks": s.stats.walks}))?;
+            write_json(
+                &a.output.with_extension("json"),
+                &json!({"seconds": s.stats.seconds, "walks": s.stats.counts.walks}),
+            )?;
             println!("{}", json!({"seconds": s.stats.seconds, "walks_per_second": s.stats.walks_per_second()}));
         }
         PoissonCommand::Demo(a) => crate::poisson_demo::run(a)?,

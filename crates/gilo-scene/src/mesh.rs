@@ -3,9 +3,9 @@
 //!
 //! Every loader gives one [`Mesh`]: vertices in file order (for OBJ, object by object with the
 //! positions, normals and UVs of one vertex sharing one index), triangles, the diffuse albedo of
-//! each vertex's material where the file has one, and smooth normals generated where it has none.
-//! A mesh is validated before it is returned: finite positions, indices in range, at least one
-//! triangle. Errors name the file.
+//! each vertex where the file has one (OBJ vertex colours `v x y z r g b`, else the vertex's
+//! material), and smooth normals generated where it has none. A mesh is validated before it is
+//! returned: finite positions, indices in range, at least one triangle. Errors name the file.
 
 use gilo_core::{GiloError, Result};
 use glam::{Mat3, Mat4, Vec3};
@@ -21,7 +21,7 @@ pub struct Mesh {
     pub normals: Vec<[f32; 3]>,
     /// Vertex texture coordinates, when the file has them for every vertex.
     pub uvs: Option<Vec<[f32; 2]>>,
-    /// Diffuse albedo per vertex (linear RGB), when the file's materials give one.
+    /// Diffuse albedo per vertex (linear RGB), when the file's vertex colours or materials give one.
     pub albedo: Option<Vec<[f32; 3]>>,
     /// Triangles as vertex indices.
     pub triangles: Vec<[u32; 3]>,
@@ -45,7 +45,8 @@ impl Mesh {
         mesh.map_err(|e| e.in_file(path))
     }
 
-    /// Checks finite positions, normals and UVs, indices in range, and at least one triangle.
+    /// Checks finite positions, normals, UVs and albedo, indices in range, and at least one
+    /// triangle.
     pub fn validate(&self) -> Result<()> {
         if self.triangles.is_empty() {
             return Err(GiloError::Format("the mesh has no triangles".into()));
@@ -61,8 +62,9 @@ impl Mesh {
             return Err(GiloError::Format("per-vertex attributes differ in length from the positions".into()));
         }
         let finite = |v: &[f32]| v.iter().all(|x| x.is_finite());
-        if !self.normals.iter().all(|v| finite(v)) || !self.uvs.iter().flatten().all(|v| finite(v)) {
-            return Err(GiloError::NonFinite("a normal or texture coordinate is not finite".into()));
+        let finite_normals_uvs = self.normals.iter().all(|v| finite(v)) && self.uvs.iter().flatten().all(|v| finite(v));
+        if !finite_normals_uvs || !self.albedo.iter().flatten().all(|v| finite(v)) {
+            return Err(GiloError::NonFinite("a normal, texture coordinate or albedo is not finite".into()));
         }
         if let Some((t, tri)) = self.triangles.iter().enumerate().find(|(_, t)| t.iter().any(|&i| i as usize >= n)) {
             return Err(GiloError::Format(format!("triangle {t} indexes vertex {tri:?} of {n}")));
@@ -71,11 +73,13 @@ impl Mesh {
     }
 
     /// Area-weighted vertex normals, shared by vertices at the same position (so UV seams that
-    /// split a vertex do not crease the shading).
+    /// split a vertex do not crease the shading). Triangles with an index out of range are
+    /// skipped ([`Mesh::validate`] reports them).
     pub fn generate_smooth_normals(&mut self) {
         let mut by_position: std::collections::HashMap<[u32; 3], Vec3> = std::collections::HashMap::new();
         let key = |p: &[f32; 3]| p.map(f32::to_bits);
-        for t in &self.triangles {
+        let n = self.positions.len();
+        for t in self.triangles.iter().filter(|t| t.iter().all(|&i| (i as usize) < n)) {
             let [a, b, c] = t.map(|i| Vec3::from(self.positions[i as usize]));
             let face = (b - a).cross(c - a); // length = twice the area: area weighting
             for &i in t {
@@ -177,7 +181,11 @@ fn parse_obj(bytes: &[u8], base: &Path) -> Result<Mesh> {
         let triples = |v: &[f32]| v.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect::<Vec<_>>();
         let normals = if m.normals.len() == 3 * n { triples(&m.normals) } else { Vec::new() };
         had_normals &= normals.len() == n;
-        let albedo = m.material_id.and_then(|k| materials.get(k)).and_then(|mat| mat.diffuse).map(|kd| vec![kd; n]);
+        let albedo = if m.vertex_color.len() == 3 * n {
+            Some(triples(&m.vertex_color))
+        } else {
+            m.material_id.and_then(|k| materials.get(k)).and_then(|mat| mat.diffuse).map(|kd| vec![kd; n])
+        };
         let part = Mesh {
             positions: triples(&m.positions),
             normals,
@@ -193,12 +201,22 @@ fn parse_obj(bytes: &[u8], base: &Path) -> Result<Mesh> {
 /// Parses glTF JSON or GLB: every mesh primitive of the default scene (or the first), placed by
 /// its node's world transform; buffers from the GLB blob or files beside the glTF.
 fn parse_gltf(bytes: &[u8], base: &Path) -> Result<Mesh> {
-    let gltf = gltf::Gltf::from_slice(bytes).map_err(|e| GiloError::Format(format!("glTF: {e}")))?;
+    let bad = |e: gltf::Error| GiloError::Format(format!("glTF: {e}"));
+    let gltf::Gltf { document, blob } = gltf::Gltf::from_slice_without_validation(bytes).map_err(bad)?;
+    let json = document.into_json();
+    // gltf-json 1.4's validation indexes the accessor list with each primitive's accessors
+    // unchecked (a panic), so check them before it runs.
+    let accessors =
+        json.meshes.iter().flat_map(|m| &m.primitives).flat_map(|p| p.attributes.values().chain(&p.indices));
+    if accessors.into_iter().any(|a| a.value() >= json.accessors.len()) {
+        return Err(GiloError::Format("glTF: a primitive names an accessor that does not exist".into()));
+    }
+    let document = gltf::Document::from_json(json).map_err(bad)?;
     let mut buffers = Vec::new();
-    for buffer in gltf.document.buffers() {
+    for buffer in document.buffers() {
         let data = match buffer.source() {
             gltf::buffer::Source::Bin => {
-                gltf.blob.clone().ok_or_else(|| GiloError::Format("glTF: the GLB has no binary chunk".into()))?
+                blob.clone().ok_or_else(|| GiloError::Format("glTF: the GLB has no binary chunk".into()))?
             }
             gltf::buffer::Source::Uri(uri) if uri.starts_with("data:") => {
                 return Err(GiloError::Format("glTF: embedded data-URI buffers are not supported".into()));
@@ -212,19 +230,22 @@ fn parse_gltf(bytes: &[u8], base: &Path) -> Result<Mesh> {
         }
         buffers.push(data);
     }
-    let scene = gltf
-        .document
+    let scene = document
         .default_scene()
-        .or_else(|| gltf.document.scenes().next())
+        .or_else(|| document.scenes().next())
         .ok_or_else(|| GiloError::Format("glTF: no scene".into()))?;
     let mut mesh = Mesh::default();
     let mut had_normals = true;
     let mut stack: Vec<(gltf::Node, Mat4)> = scene.nodes().map(|n| (n, Mat4::IDENTITY)).collect();
-    let mut visited = 0usize;
+    // glTF nodes form a forest: a node reached twice (a cycle, or two parents) is an error,
+    // which also bounds the walk by the node count.
+    let mut visited = vec![false; document.nodes().len()];
     while let Some((node, parent)) = stack.pop() {
-        visited += 1;
-        if visited > 1 << 20 {
-            return Err(GiloError::Format("glTF: the node graph is implausibly large or cyclic".into()));
+        if std::mem::replace(&mut visited[node.index()], true) {
+            return Err(GiloError::Format(format!(
+                "glTF: node {} is reached twice (the nodes are not a tree)",
+                node.index()
+            )));
         }
         let world = parent * Mat4::from_cols_array_2d(&node.transform().matrix());
         let normal_matrix = Mat3::from_mat4(world).inverse().transpose();
@@ -245,6 +266,13 @@ fn parse_gltf(bytes: &[u8], base: &Path) -> Result<Mesh> {
                     .map(|it| it.map(|v| (normal_matrix * Vec3::from(v)).normalize_or(Vec3::Y).to_array()).collect())
                     .unwrap_or_default();
                 had_normals &= normals.len() == n;
+                // The gltf crate reaches `unreachable!` reading indices of a non-integer type.
+                if let Some(a) = prim.indices() {
+                    use gltf::accessor::DataType;
+                    if !matches!(a.data_type(), DataType::U8 | DataType::U16 | DataType::U32) {
+                        return Err(GiloError::Format(format!("glTF: indices of type {:?}", a.data_type())));
+                    }
+                }
                 let indices: Vec<u32> = match reader.read_indices() {
                     Some(i) => i.into_u32().collect(),
                     None => (0..n as u32).collect(),

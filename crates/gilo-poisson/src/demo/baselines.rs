@@ -5,7 +5,6 @@ use crate::baselines::VertexBaseline;
 use crate::baselines::gauss1d::Gaussians1d;
 use crate::baselines::haar::HaarTopK;
 use crate::boundary::{SpanValues, held_out_cases};
-use crate::wos;
 use gilo_core::{CullPolicy, Result};
 use gilo_image::metrics;
 use gilo_raster::render::Backend;
@@ -16,7 +15,7 @@ impl DomainRun<'_> {
     /// Haar top-K and K 1D Gaussians per vertex at the kernel's float count, against ours.
     pub(super) fn baselines(&self, page: &mut HtmlPage) -> Result<Value> {
         let (res, nv) = (64u32, 17usize);
-        let volume = wos::harmonic_measure(&self.domain, res, res, 64, 2000, 3)?;
+        let volume = crate::reference::harmonic_measure(&self.domain, res, res, 64, 2000, 3)?;
         let floats = self.kernel.len() * 10;
         let k_haar = (floats / (2 * nv * nv)).max(1);
         let k_gauss = (floats / (3 * nv * nv)).max(1);
