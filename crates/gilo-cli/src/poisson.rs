@@ -1,6 +1,6 @@
 //! `gilo poisson ...`: precomputed Poisson kernels for 2D Dirichlet problems (the paper's §5.1).
 
-use crate::args::{parse_size, write_json};
+use crate::args::parse_size;
 use clap::{Args, Subcommand};
 use gilo_core::io::Shard;
 use gilo_core::io::{read_mixture, write_mixture};
@@ -14,6 +14,7 @@ use gilo_poisson::solve::solve;
 use gilo_poisson::wos::WosOptions;
 use gilo_poisson::{Domain, ReferenceVolume, wos};
 use gilo_raster::Backend;
+use gilo_report::write_json;
 use serde_json::json;
 use std::path::{Path, PathBuf};
 
