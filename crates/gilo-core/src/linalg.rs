@@ -67,6 +67,26 @@ pub fn backward_solve_transposed_in_place(l: &[f64], n: usize, b: &mut [f64]) {
     }
 }
 
+/// Solves `M x = b` in place for an SPD `M` (`n × n`, row-major, overwritten by its Cholesky
+/// factor); false when `M` is not numerically positive definite or `x` is not finite.
+pub fn spd_solve_in_place(m: &mut [f64], n: usize, b: &mut [f64]) -> bool {
+    if !cholesky_in_place(m, n) {
+        return false;
+    }
+    forward_solve_in_place(m, n, b);
+    backward_solve_transposed_in_place(m, n, b);
+    b.iter().all(|v| v.is_finite())
+}
+
+/// Ridge-regularised normal equations: adds `λ = relative · mean(diag G)` to the diagonal of the
+/// Gram matrix `G = BᵀB` and solves `(G + λI) x = Bᵀt` in place ([`spd_solve_in_place`]); false
+/// when even the regularised system is not positive definite.
+pub fn ridge_solve_in_place(gram: &mut [f64], n: usize, rhs: &mut [f64], relative: f64) -> bool {
+    let ridge = relative * (0..n).map(|a| gram[a * n + a]).sum::<f64>().max(f64::MIN_POSITIVE) / n as f64;
+    (0..n).for_each(|a| gram[a * n + a] += ridge);
+    spd_solve_in_place(gram, n, rhs)
+}
+
 /// `ln |A|` from the Cholesky factor of `A`: `2 Σ ln L_ii`.
 #[inline(always)]
 pub fn log_det_from_cholesky(l: &[f64], n: usize) -> f64 {

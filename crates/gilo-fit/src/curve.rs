@@ -651,7 +651,8 @@ impl Lm<'_> {
                 for j in 0..m {
                     chol[j * m + j] += lambda * a[j * m + j].max(1e-12 * max_diag);
                 }
-                if cholesky_solve(&mut chol, m, &g, &mut step) {
+                step.copy_from_slice(&g);
+                if linalg::spd_solve_in_place(&mut chol, m, &mut step) {
                     let mut candidate: Vec<f64> = params.iter().zip(&step).map(|(p, d)| p - d).collect();
                     self.bounds.project(&mut candidate);
                     self.samples.evaluate(&self.param, &candidate, base, &mut trial, true);
@@ -732,18 +733,6 @@ fn block(u: [&[f64]; 3], v: [&[f64]; 3]) -> [[f64; 3]; 3] {
         acc[8] += a2 * b2;
     }
     [[acc[0], acc[1], acc[2]], [acc[3], acc[4], acc[5]], [acc[6], acc[7], acc[8]]]
-}
-
-/// Solves `M x = b` for SPD `M` (`m × m`, row-major, overwritten by its Cholesky factor); false
-/// when `M` is not numerically positive definite.
-fn cholesky_solve(mat: &mut [f64], m: usize, b: &[f64], x: &mut [f64]) -> bool {
-    if !linalg::cholesky_in_place(mat, m) {
-        return false;
-    }
-    x.copy_from_slice(b);
-    linalg::forward_solve_in_place(mat, m, x);
-    linalg::backward_solve_transposed_in_place(mat, m, x);
-    x.iter().all(|v| v.is_finite())
 }
 
 /// `φ(z) = exp(−z²/2)/√(2π)`.

@@ -98,15 +98,9 @@ fn least_squares(samples: &[(f64, f64)], k: usize, basis: impl Fn(usize, f64) ->
             }
         }
     }
-    let ridge = 1e-9 * (0..k).map(|a| ata[a * k + a]).sum::<f64>().max(1e-300) / k as f64;
-    for a in 0..k {
-        ata[a * k + a] += ridge;
-    }
-    if !linalg::cholesky_in_place(&mut ata, k) {
+    if !linalg::ridge_solve_in_place(&mut ata, k, &mut atb, 1e-9) {
         return Err(GiloError::InvalidArgument("the boundary samples do not determine a fit".into()));
     }
-    linalg::forward_solve_in_place(&ata, k, &mut atb);
-    linalg::backward_solve_transposed_in_place(&ata, k, &mut atb);
     Ok(atb)
 }
 

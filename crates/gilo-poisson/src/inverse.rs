@@ -203,13 +203,9 @@ fn least_squares_weights(problem: &InverseProblem<'_>, domain: &Domain, p: &mut 
         }
     }
     let mut rhs: Vec<f64> = basis.iter().map(|b| dot(b, &target)).collect();
-    let ridge = 1e-9 * (0..k).map(|a| gram[a * k + a]).sum::<f64>().max(f64::MIN_POSITIVE) / k as f64;
-    (0..k).for_each(|a| gram[a * k + a] += ridge);
-    if !linalg::cholesky_in_place(&mut gram, k) {
+    if !linalg::ridge_solve_in_place(&mut gram, k, &mut rhs, 1e-9) {
         return Err(GiloError::InvalidArgument("the target does not determine the boundary weights".into()));
     }
-    linalg::forward_solve_in_place(&gram, k, &mut rhs);
-    linalg::backward_solve_transposed_in_place(&gram, k, &mut rhs);
     p[..k].copy_from_slice(&rhs);
     Ok(())
 }
