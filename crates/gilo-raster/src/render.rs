@@ -46,18 +46,25 @@ fn engine(backend: Backend) -> Result<Engine> {
         Backend::Auto => match gpu::context() {
             Availability::Ready(ctx) if !ctx.is_software() => Ok(Engine::Gpu(ctx)),
             Availability::Ready(ctx) => {
-                tracing::warn!(
-                    adapter = %ctx.info.name,
-                    "only a software GPU adapter was found; using the CPU path (use --backend gpu to force it)"
-                );
+                warn_fallback_once(&format!(
+                    "only a software GPU adapter ({}) was found; using the CPU path (use --backend gpu to force it)",
+                    ctx.info.name
+                ));
                 Ok(Engine::Cpu)
             }
             Availability::Unavailable(why) => {
-                tracing::warn!("{why}; using the CPU path");
+                warn_fallback_once(&format!("{why}; using the CPU path"));
                 Ok(Engine::Cpu)
             }
         },
     }
+}
+
+/// Logs the `auto` backend's fall-back to the CPU path once per process: a fit renders
+/// thousands of times, and a warning per render would flood the log (and fill a piped stderr).
+fn warn_fallback_once(message: &str) {
+    static WARNED: std::sync::Once = std::sync::Once::new();
+    WARNED.call_once(|| tracing::warn!("{message}"));
 }
 
 /// Renders `mixture` (2D, 1..=4 channels) to a W×H×C image (see the module formula).
