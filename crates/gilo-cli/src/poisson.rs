@@ -5,10 +5,11 @@ use clap::{Args, Subcommand};
 use gilo_core::io::Shard;
 use gilo_core::io::{read_mixture, write_mixture};
 use gilo_core::{CullPolicy, GiloError};
-use gilo_fit::fit::{FitConfig, checkpoint_path};
+use gilo_fit::fit::{Budget, FitConfig, Objective, checkpoint_path};
 use gilo_image::Filter;
 use gilo_poisson::boundary::{SpanValues, read_boundary};
-use gilo_poisson::kernel::{finish_kernel, fit_config, kernel_domain, kernel_slicer};
+use gilo_poisson::harmonic::{self, Harmonic};
+use gilo_poisson::kernel::{DISK_RECIPE, finish_kernel, fit_config, kernel_domain, kernel_slicer};
 use gilo_poisson::reference::{ReferenceSpec, harmonic_measure_part};
 use gilo_poisson::solve::solve;
 use gilo_poisson::wos::WosOptions;
@@ -31,6 +32,9 @@ pub enum PoissonCommand {
     Wos(WosArgs),
     /// The inverse problem: boundary values whose solve matches a target u (kernel fixed).
     Inverse(InverseArgs),
+    /// Checks a kernel against exact solutions: harmonic functions of the plane, whose boundary
+    /// values make them the solution on any domain (no Monte Carlo noise).
+    Check(CheckArgs),
     /// The whole pipeline on `disk` and `star`: accuracy, WoS, culling, timings, baselines → report.html.
     Demo(crate::poisson_demo::PoissonDemoArgs),
 }
@@ -63,14 +67,16 @@ pub struct ReferenceArgs {
     /// Built-in domain (disk, square, occluder, open-curve, star) or a domain JSON file.
     #[arg(long)]
     domain: String,
-    /// Pixels per side of the reference grid over the domain's bounding box.
-    #[arg(long, default_value_t = 64)]
+    /// Pixels per side of the reference grid over the domain's bounding box. The defaults of
+    /// --res, --z-bins and --walks are the recipe of the shipped disk kernel (about 110M walks,
+    /// some 5 minutes on 2 cores): fewer bins or walks leave narrow boundary values worse.
+    #[arg(long, default_value_t = DISK_RECIPE.res)]
     res: u32,
     /// z bins (a power of two suits the Haar baseline).
-    #[arg(long, default_value_t = 64)]
+    #[arg(long, default_value_t = DISK_RECIPE.z_bins)]
     z_bins: usize,
     /// Walks per pixel.
-    #[arg(long, default_value_t = 2000)]
+    #[arg(long, default_value_t = DISK_RECIPE.walks)]
     walks: u32,
     /// What a pixel holds: `pixel`, its average (walks start uniformly over the pixel box, and
     /// the fit uses the pixel filter), or `point`, the value at its centre.
@@ -100,19 +106,24 @@ pub struct FitArgs {
     /// Lobe budget (the paper uses 1200–3000).
     #[arg(long, conflicts_with = "target_rel_l2", required_unless_present = "target_rel_l2")]
     gaussians: Option<usize>,
-    /// Grow the kernel until its relative L2 error against the reference slices falls to this
-    /// (the reference's own Monte Carlo noise is a floor; it is printed).
+    /// Grow the kernel until its own relative L2 error, beyond the reference's Monte Carlo
+    /// noise, falls to this: the fit stops when its error against the slices reaches
+    /// √(E² + noise²) (both are printed).
     #[arg(long)]
     target_rel_l2: Option<f64>,
     /// Lobe cap for --target-rel-l2.
     #[arg(long, default_value_t = 3000)]
     max_gaussians: usize,
     /// Iterations (each a batch of 8 slices).
-    #[arg(long, default_value_t = 4000)]
+    #[arg(long, default_value_t = DISK_RECIPE.iterations)]
     iters: usize,
     /// Seed.
     #[arg(long, default_value_t = 1)]
     seed: u64,
+    /// The data term: `l1-dssim` (the shipped kernels' recipe) or `l2` (unbiased on the
+    /// reference's Monte Carlo counts, so the rim keeps its mass; converges slower).
+    #[arg(long, value_enum, default_value_t = Objective::L1DSsim)]
+    objective: Objective,
     /// Where the rasteriser runs.
     #[arg(long, value_enum, default_value_t = Backend::default())]
     backend: Backend,
@@ -151,6 +162,53 @@ pub struct SolveArgs {
     /// Output image (.exr linear; a colour-mapped .png preview is written beside it).
     #[arg(short, long)]
     output: PathBuf,
+}
+
+/// `gilo poisson check`.
+#[derive(Args)]
+pub struct CheckArgs {
+    /// Fitted kernel.
+    #[arg(long)]
+    kernel: PathBuf,
+    /// Output sizes WxH over the domain's bounding box (comma-separated).
+    #[arg(long, default_value = "128x128,256x256")]
+    sizes: String,
+    /// Boundary samples `z = (k + ½)/n` of each function (fitted as a CSV is).
+    #[arg(long, default_value_t = 1024)]
+    samples: usize,
+    /// Where the rasteriser runs.
+    #[arg(long, value_enum, default_value_t = Backend::default())]
+    backend: Backend,
+    /// Also report the errors over the pixels farther than this (in domain units) from the
+    /// boundary, and the mean signed error within it (`rim_bias`).
+    #[arg(long, default_value_t = 0.05)]
+    inset: f64,
+    /// Also write each case's error image `|u − f|` (EXR with a PNG preview) into this folder.
+    #[arg(long)]
+    out: Option<PathBuf>,
+}
+
+/// `gilo poisson check`: one JSON line per harmonic function and size, with the relative L2 and
+/// the worst pixel (relative to the largest |f|), over the interior and beyond the inset.
+fn check(a: CheckArgs) -> Result<(), GiloError> {
+    let kernel = read_mixture(&a.kernel)?;
+    let domain = kernel_domain(&kernel).map_err(|e| e.in_file(&a.kernel))?;
+    let sizes: Vec<(u32, u32)> = a.sizes.split(',').map(parse_size).collect::<Result<_, _>>()?;
+    for (k, f) in Harmonic::ALL.into_iter().enumerate() {
+        for &(w, h) in &sizes {
+            let c = harmonic::check(&kernel, &domain, f, (w, h), a.samples, a.inset, a.backend)?;
+            if let Some(dir) = &a.out {
+                std::fs::create_dir_all(dir).map_err(|e| GiloError::Io(e).in_file(dir))?;
+                write_with_preview(&c.error, &dir.join(format!("error_{k}_{w}x{h}.exr")))?;
+            }
+            println!(
+                "{}",
+                json!({"function": f.name(), "size": format!("{w}x{h}"), "rel_l2": c.all.rel_l2, "worst_pixel": c.all.worst,
+                       "inset_rel_l2": c.inset.rel_l2, "inset_worst_pixel": c.inset.worst, "rim_bias": c.rim_bias})
+            );
+        }
+    }
+    Ok(())
 }
 
 /// `gilo poisson wos`.
@@ -213,16 +271,24 @@ pub fn run(cmd: PoissonCommand) -> Result<(), GiloError> {
             gilo_core::io::Format::from_path(&a.output)?;
             let domain = Domain::load(&a.domain)?;
             let reference = ReferenceVolume::load(&a.reference)?;
-            let budget = crate::fit::budget(a.gaussians, None, a.target_rel_l2, a.max_gaussians)?;
             let noise = reference.noise_rel_l2();
-            if a.target_rel_l2.is_some_and(|t| t <= noise) {
-                tracing::warn!(
-                    target = a.target_rel_l2,
-                    noise,
-                    "the target is below the reference's Monte Carlo noise"
-                );
-            }
-            let config = FitConfig { checkpoint_every: a.checkpoint_every, ..fit_config(budget, a.iters, a.seed) };
+            let budget = match crate::fit::budget(a.gaussians, None, a.target_rel_l2, a.max_gaussians)? {
+                Budget::TargetRelL2 { rel_l2, max_lobes } => {
+                    tracing::info!(
+                        target = rel_l2,
+                        noise,
+                        slice_target = rel_l2.hypot(noise),
+                        "the kernel's error target"
+                    );
+                    Budget::TargetRelL2 { rel_l2: rel_l2.hypot(noise), max_lobes }
+                }
+                other => other,
+            };
+            let config = FitConfig {
+                checkpoint_every: a.checkpoint_every,
+                objective: a.objective,
+                ..fit_config(budget, a.iters, a.seed)
+            };
             let slicer = kernel_slicer(&reference)?;
             let (fitter, seconds) = crate::fit::run_with_checkpoints(&slicer, &config, a.backend, &a.output, a.resume)?;
             let (kernel, eval) = finish_kernel(&fitter, &domain, &reference)?;
@@ -262,6 +328,7 @@ pub fn run(cmd: PoissonCommand) -> Result<(), GiloError> {
             )?;
             println!("{}", json!({"seconds": s.stats.seconds, "walks_per_second": s.stats.walks_per_second()}));
         }
+        PoissonCommand::Check(a) => check(a)?,
         PoissonCommand::Demo(a) => crate::poisson_demo::run(a)?,
         PoissonCommand::Inverse(a) => {
             gilo_core::io::Format::from_path(&a.output)?;

@@ -3,7 +3,8 @@
 //! the ≤ 2% target on unseen boundary values; and `gilo poisson demo` writing its report.
 
 use gilo_core::CullPolicy;
-use gilo_poisson::boundary::{SpanValues, held_out_cases, spike_cases};
+use gilo_poisson::boundary::{SpanValues, held_out_cases, narrow_spike_cases, spike_cases};
+use gilo_poisson::harmonic::{self, Harmonic};
 use gilo_poisson::solve::solve;
 use gilo_poisson::{Domain, disk};
 use gilo_raster::render::Backend;
@@ -118,7 +119,7 @@ fn shipped_disk_kernel_meets_the_two_percent_target() {
     let file = Path::new(env!("CARGO_MANIFEST_DIR")).join("data/poisson_disk_kernel.safetensors");
     let kernel = gilo_core::io::read_mixture(&file).unwrap();
     let domain = Domain::builtin("disk").unwrap();
-    let cases = [held_out_cases().unwrap(), spike_cases().unwrap()].concat();
+    let cases = [held_out_cases().unwrap(), spike_cases().unwrap(), narrow_spike_cases().unwrap()].concat();
     for size in [128u32, 256] {
         for (name, g) in &cases {
             let values = SpanValues::new(g, &domain.z_spans()).unwrap();
@@ -128,6 +129,35 @@ fn shipped_disk_kernel_meets_the_two_percent_target() {
             let err = disk::rel_l2_within(&s.image, &exact, 0.95).unwrap();
             println!("{size}² {name}: rel L2 {err:.4}");
             assert!(err <= 0.02, "{size}² {name}: rel L2 {err}");
+        }
+    }
+}
+
+/// The shipped kernels against exact harmonic solutions (no Monte Carlo noise), at 128²: beyond
+/// 0.05 of the boundary the disk is within 2% (measured 0.5–1.2%), and over the whole interior
+/// within 4% (measured 1.6–2.8%: the rim pixels, nearer the boundary than a reference pixel,
+/// carry most of the error). The star kernel does not meet the 2% yet; its bounds guard
+/// the measured 1.7–3.0% beyond the inset and 5.3–14.5% over the interior against regressions.
+#[test]
+fn shipped_kernels_against_exact_harmonic_solutions() {
+    let cases = [("disk", 0.02, 0.04), ("star", 0.04, 0.16)];
+    for (name, inset_bound, all_bound) in cases {
+        let file = Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("data/poisson_{name}_kernel.safetensors"));
+        let kernel = gilo_core::io::read_mixture(&file).unwrap();
+        let domain = Domain::builtin(name).unwrap();
+        for f in Harmonic::ALL {
+            let c = harmonic::check(&kernel, &domain, f, (128, 128), 1024, 0.05, Backend::Cpu).unwrap();
+            println!(
+                "{name} {}: rel L2 {:.4} (worst {:.3}), beyond 0.05: {:.4} (worst {:.3}), rim bias {:+.4}",
+                f.name(),
+                c.all.rel_l2,
+                c.all.worst,
+                c.inset.rel_l2,
+                c.inset.worst,
+                c.rim_bias
+            );
+            assert!(c.inset.rel_l2 <= inset_bound, "{name} {}: {} beyond the inset", f.name(), c.inset.rel_l2);
+            assert!(c.all.rel_l2 <= all_bound, "{name} {}: {} over the interior", f.name(), c.all.rel_l2);
         }
     }
 }

@@ -70,6 +70,21 @@ pub struct Evaluation {
     pub rel_l2: f64,
 }
 
+/// The data term of the fit, per slice, on tone-mapped values.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
+#[serde(rename_all = "kebab-case")]
+pub enum Objective {
+    /// `L1 + λ·D-SSIM`, the 3DGS photometric loss: for images, where structure matters.
+    #[default]
+    L1DSsim,
+    /// Mean squared error. Its minimiser is the mean of the reference's noise, so the fit is
+    /// unbiased on Monte Carlo references. L1's minimiser is the median, which for the sparse
+    /// counts of a histogram is biased low: near a Poisson domain's boundary most z bins of a
+    /// pixel are empty and a few hold all its walks.
+    L2,
+}
+
 /// Everything that determines a fit (stored in checkpoints; a resume must match it).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct FitConfig {
@@ -81,7 +96,10 @@ pub struct FitConfig {
     pub seed: u64,
     /// Tone curve applied before the loss.
     pub tone: Tone,
-    /// Weight λ of D-SSIM in `L1 + λ·D-SSIM`.
+    /// The data term compared per slice.
+    #[serde(default)]
+    pub objective: Objective,
+    /// Weight λ of D-SSIM in `L1 + λ·D-SSIM` ([`Objective::L1DSsim`]).
     pub dssim_lambda: f64,
     /// With a tone curve, weight β of the linear energy anchor `β · mean|x̂ − x| / mean|x|`: an L1
     /// term on linear values, so every pixel pulls with the same strength (a sun cannot swallow
@@ -118,6 +136,7 @@ impl Default for FitConfig {
             iterations: 1500,
             seed: 1,
             tone: Tone::Linear,
+            objective: Objective::L1DSsim,
             dssim_lambda: 0.2,
             linear_l1: 0.25,
             lr_mean: 2e-3,
@@ -568,7 +587,10 @@ fn slice_loss_and_grad(params: &Params, p: &Prepared, cfg: &FitConfig) -> Result
     let shape =
         ImageShape { width: reference.width as usize, height: reference.height as usize, channels: reference.channels };
     let pred = cfg.tone.map(&rendered.data);
-    let kind = LossKind::L1DSsim { lambda: cfg.dssim_lambda, ssim: Default::default() };
+    let kind = match cfg.objective {
+        Objective::L1DSsim => LossKind::L1DSsim { lambda: cfg.dssim_lambda, ssim: Default::default() },
+        Objective::L2 => LossKind::L2,
+    };
     let mask = p.slice.mask.as_deref().map(Mask::F32);
     let out = loss(&kind, shape, &pred, &p.target, mask)?;
     let mut value = out.value;

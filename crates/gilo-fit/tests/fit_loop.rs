@@ -4,7 +4,7 @@
 
 use gilo_core::synthetic::Rng;
 use gilo_core::{Mixture, ops};
-use gilo_fit::fit::{Budget, FitConfig, Fitter, Outcome};
+use gilo_fit::fit::{Budget, FitConfig, Fitter, Objective, Outcome};
 use gilo_fit::slicer::{ImageSlicer, Slicer, VolumeSlicer};
 use gilo_fit::tone::Tone;
 use gilo_image::Filter;
@@ -43,8 +43,10 @@ fn end_to_end_gradient_matches_finite_differences() {
     let mut rng = Rng::new(1);
     let reference = render(&truth_2d(&mut rng, 4, 2), 40, 28);
     let slicer = ImageSlicer::new(reference).unwrap();
-    for tone in [Tone::Linear, Tone::Log1p] {
-        let cfg = FitConfig { tone, ..quick(Budget::Lobes(5), 10) };
+    for (tone, objective) in
+        [(Tone::Linear, Objective::L1DSsim), (Tone::Log1p, Objective::L1DSsim), (Tone::Linear, Objective::L2)]
+    {
+        let cfg = FitConfig { tone, objective, ..quick(Budget::Lobes(5), 10) };
         let fitter = Fitter::new(&slicer, cfg, Backend::Cpu).unwrap();
         let params = fitter.state().params.clone();
         let (_, grad) = fitter.loss_and_grad(&params, 0).unwrap();
@@ -253,4 +255,44 @@ fn hdr_plateaus_are_fitted_without_overshoot() {
     eprintln!("linear rel L2 {rel:.4}, plateau peak {peak_box:.1}");
     assert!(rel < 0.3, "linear rel L2 {rel}");
     assert!(peak_box < 200.0, "the 100-plateau reads up to {peak_box}");
+}
+
+/// On sparse Monte Carlo counts (most pixels 0, a few large: a histogram with few samples per
+/// bin), L1 fits the median and loses mass, while L2 fits the mean: the reason a Poisson
+/// kernel fitted to walk counts may use `Objective::L2`.
+#[test]
+fn l2_keeps_the_mass_of_sparse_counts_where_l1_loses_it() {
+    let mut truth = Mixture::new(2, 1).unwrap();
+    truth.push(&[1.0], &[0.5, 0.5], &[0.04, 0.0, 0.0, 0.04]).unwrap();
+    let clean = render(&truth, 48, 48);
+    // Each pixel: n ~ Poisson(λ) counts with λ = value/peak, scaled back so E = value.
+    let peak = clean.data.iter().fold(0.0f32, |a, &v| a.max(v)) as f64;
+    let mut rng = Rng::new(5);
+    let noisy: Vec<f32> = clean
+        .data
+        .iter()
+        .map(|&v| {
+            let lambda = v as f64 / peak;
+            let (mut n, mut p, limit) = (0u32, 1.0, (-lambda).exp());
+            loop {
+                p *= rng.uniform(0.0, 1.0);
+                if p <= limit {
+                    break;
+                }
+                n += 1;
+            }
+            (n as f64 * peak) as f32
+        })
+        .collect();
+    let slicer = ImageSlicer::new(Image::from_data(48, 48, 1, noisy).unwrap()).unwrap();
+    let mass = |objective: Objective| {
+        let cfg = FitConfig { objective, ..quick(Budget::Lobes(8), 800) };
+        let mut fitter = Fitter::new(&slicer, cfg, Backend::Cpu).unwrap();
+        fitter.run(None, &no_stop(), &mut |_| {}).unwrap();
+        fitter.mixture().unwrap().weights().iter().sum::<f64>()
+    };
+    let (l1, l2) = (mass(Objective::L1DSsim), mass(Objective::L2));
+    println!("fitted mass: L1 + D-SSIM {l1:.3}, L2 {l2:.3} (truth 1)");
+    assert!((l2 - 1.0).abs() < 0.1, "L2 mass {l2}");
+    assert!(l1 < 0.7, "L1 mass {l1}");
 }

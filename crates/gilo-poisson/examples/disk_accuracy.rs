@@ -1,10 +1,11 @@
 //! A disk kernel's relative L2 error against the closed form over r ≤ 0.95, on the held-out
-//! boundary values and on narrow spikes at the axes and across the wrap, at several output
+//! boundary values, on spikes at the axes and across the wrap, and on narrower spikes (σ 0.012
+//! and 0.006), at several output
 //! sizes: `cargo run --release -p gilo-poisson --example disk_accuracy -- KERNEL [SIZE...]`
 //! (default sizes 64 128 256).
 
 use gilo_core::CullPolicy;
-use gilo_poisson::boundary::{SpanValues, held_out_cases, spike_cases};
+use gilo_poisson::boundary::{SpanValues, held_out_cases, narrow_spike_cases, spike_cases};
 use gilo_poisson::solve::solve;
 use gilo_poisson::{Domain, disk};
 use gilo_raster::render::Backend;
@@ -19,7 +20,7 @@ fn main() -> gilo_core::Result<()> {
     let sizes: Vec<u32> =
         if args.len() > 1 { args[1..].iter().filter_map(|a| a.parse().ok()).collect() } else { vec![64, 128, 256] };
     let domain = Domain::builtin("disk")?;
-    let cases = [held_out_cases()?, spike_cases()?].concat();
+    let cases = [held_out_cases()?, spike_cases()?, narrow_spike_cases()?].concat();
     print!("{:<16}", "case");
     sizes.iter().for_each(|s| print!("{:>10}", format!("{s}²")));
     println!();

@@ -8,14 +8,13 @@ use gilo_core::{GiloError, Mixture, Result, linalg};
 use std::path::Path;
 
 /// Reads boundary values: a 1D mixture file (`.json`, `.safetensors`), or a `.csv` of `z,value`
-/// rows fitted with [`fit_samples`] on `spans` (64 basis lobes over `[0, 1)`, or fewer for few
-/// samples).
+/// rows fitted on `spans` with as many basis lobes as the samples need ([`fit_samples_adaptive`]).
 pub fn read_boundary(path: &Path, spans: &[ZSpan]) -> Result<Mixture> {
     let is_csv = path.extension().and_then(|e| e.to_str()).is_some_and(|e| e.eq_ignore_ascii_case("csv"));
     let m = if is_csv {
         let text = std::fs::read_to_string(path).map_err(|e| GiloError::Io(e).in_file(path))?;
         let samples = parse_csv(&text).map_err(|e| e.in_file(path))?;
-        fit_samples(&samples, spans, (samples.len() / 2).clamp(1, 64)).map_err(|e| e.in_file(path))?
+        fit_samples_adaptive(&samples, spans).map_err(|e| e.in_file(path))?
     } else {
         read_mixture(path)?
     };
@@ -82,6 +81,34 @@ pub fn fit_samples(samples: &[(f64, f64)], spans: &[ZSpan], lobes: usize) -> Res
     }
     m.meta.insert("provenance".into(), serde_json::json!({"fitted_from_samples": samples.len(), "lobes": m.len()}));
     Ok(m)
+}
+
+/// Relative RMS residual on the samples at which [`fit_samples_adaptive`] stops refining.
+pub const SAMPLE_FIT_TOLERANCE: f64 = 1e-4;
+
+/// Most basis lobes per unit of z that [`fit_samples_adaptive`] tries.
+pub const MAX_SAMPLE_LOBES: usize = 1024;
+
+/// [`fit_samples`] with as many basis lobes as the samples need: 64 lobes per unit of z (fewer
+/// for fewer than 128 samples), doubled while the relative RMS residual on the samples exceeds [`SAMPLE_FIT_TOLERANCE`]
+/// and the basis stays overdetermined (at most half as many lobes as samples, and at most
+/// [`MAX_SAMPLE_LOBES`]). A boundary whose values vary along a long, winding curve (the arms
+/// of a star) needs more lobes than a disk; a fixed 64 left 7.4% of error in the star's
+/// interior for x² − y², against 3.0% with 256.
+pub fn fit_samples_adaptive(samples: &[(f64, f64)], spans: &[ZSpan]) -> Result<Mixture> {
+    let limit = (samples.len() / 2).clamp(1, MAX_SAMPLE_LOBES);
+    let scale = (samples.iter().map(|(_, v)| v * v).sum::<f64>() / samples.len().max(1) as f64).sqrt();
+    let mut lobes = 64.min(limit);
+    loop {
+        let m = fit_samples(samples, spans, lobes)?;
+        let values = SpanValues::new(&m, spans)?;
+        let residual =
+            (samples.iter().map(|&(z, v)| (values.eval(z) - v).powi(2)).sum::<f64>() / samples.len() as f64).sqrt();
+        if residual <= SAMPLE_FIT_TOLERANCE * scale.max(f64::MIN_POSITIVE) || lobes >= limit {
+            return Ok(m);
+        }
+        lobes = (2 * lobes).min(limit);
+    }
 }
 
 /// The weights `w` minimising `Σ (Σ_j w_j basis(j, z) − v)²` over the samples, ridge 10⁻⁹ of
@@ -222,4 +249,13 @@ pub fn spike_cases() -> Result<Vec<(&'static str, Mixture)>> {
     .into_iter()
     .map(|(name, z)| Ok((name, lobes_1d(&[(0.3, z, 0.025)])?)))
     .collect()
+}
+
+/// Narrower spikes (weight 0.05, σ = 0.012 and 0.006, between the axes and on one), never used
+/// in fitting: the boundary values a coarse reference (few z bins or walks) resolves worst.
+pub fn narrow_spike_cases() -> Result<Vec<(&'static str, Mixture)>> {
+    [("σ 0.012 spike at 0.1", 0.1, 0.012), ("σ 0.006 spike at 0.1", 0.1, 0.006), ("σ 0.006 spike at 0.5", 0.5, 0.006)]
+        .into_iter()
+        .map(|(name, z, s)| Ok((name, lobes_1d(&[(0.05, z, s)])?)))
+        .collect()
 }

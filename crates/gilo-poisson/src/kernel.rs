@@ -29,6 +29,9 @@ pub fn kernel_slicer(reference: &ReferenceVolume) -> Result<VolumeSlicer> {
 
 /// The fit settings that suit a Poisson kernel: linear values (the solve is linear in P), and
 /// batches of 8 slices per step, so that every lobe's z extent sees a gradient often enough.
+/// The objective stays L1 + D-SSIM, the recipe of the shipped kernels; [`Objective::L2`] is
+/// unbiased on the reference's counts and lowered the rim's mass deficit on a holed star, but
+/// converged slower on the holed disk (docs/ARCHITECTURE.md).
 pub fn fit_config(budget: Budget, iterations: usize, seed: u64) -> FitConfig {
     FitConfig { budget, iterations, seed, tone: Tone::Linear, batch: 8, ..Default::default() }
 }

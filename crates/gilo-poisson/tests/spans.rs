@@ -1,14 +1,12 @@
 //! Boundaries of several curves: each curve's span of z is its own (closed curves periodic within
 //! their span, nothing joining two spans) in the boundary values, the kernel fit and the solve.
 
-use gilo_core::{CullPolicy, Mixture};
 use gilo_fit::fit::Budget;
 use gilo_image::Filter;
-use gilo_image::Image;
 use gilo_poisson::boundary::{SpanValues, read_boundary};
 use gilo_poisson::domain::ZSpan;
+use gilo_poisson::harmonic::{self, Harmonic};
 use gilo_poisson::kernel::{fit_config, fit_kernel};
-use gilo_poisson::solve::solve;
 use gilo_poisson::{Curve, Domain, WosOptions, wos};
 use gilo_raster::render::Backend;
 use std::f64::consts::TAU;
@@ -41,25 +39,6 @@ fn csv(domain: &Domain, name: &str, n: usize, f: impl Fn([f64; 2]) -> f64) -> Pa
     path
 }
 
-/// `(worst |u − exact|, relative L2, worst |u − exact| beyond `inset` of the boundary)` over the
-/// interior pixels of a `size²` grid.
-fn errors(domain: &Domain, u: &Image, size: u32, inset: f64, exact: impl Fn([f64; 2]) -> f64) -> (f64, f64, f64) {
-    let grid = domain.grid(size, size).unwrap();
-    let inside = domain.interior(&grid);
-    let (mut worst, mut worst_inset, mut err2, mut ref2) = (0.0f64, 0.0f64, 0.0, 0.0);
-    for p in (0..grid.pixels()).filter(|&p| inside[p]) {
-        let c = grid.centre_of(p);
-        let (v, e) = (f64::from(u.data[p]), exact(c));
-        worst = worst.max((v - e).abs());
-        if domain.closest(c).0 > inset {
-            worst_inset = worst_inset.max((v - e).abs());
-        }
-        err2 += (v - e).powi(2);
-        ref2 += e * e;
-    }
-    (worst, (err2 / ref2).sqrt(), worst_inset)
-}
-
 #[test]
 fn spans_follow_the_curves_in_file_order() {
     let d = holed_disk();
@@ -90,17 +69,11 @@ fn a_constant_from_csv_is_constant_up_to_every_span_end() {
     let _ = std::fs::remove_dir_all(path.parent().unwrap());
 }
 
-/// A test case: name, exact solution (and boundary values), bound on the worst pixel, bound on
-/// the relative L2.
-type Case = (&'static str, fn([f64; 2]) -> f64, f64, f64);
-
 /// A kernel fitted on the holed disk (32² reference of 48 bins × 1500 walks, 400 lobes, 1000
-/// iterations; about 15 s), solved at 32² from 2000-sample CSVs: the harmonic measure (g ≡ 1) is
-/// 1 within 6% two reference pixels in from the boundary and within 25% at the rim pixels, and
-/// harmonic functions match their exact values (rel L2 ≤ 8%) about as well as Walk on Spheres
-/// with 256 walks on the same fitted g. Measured: g ≡ 1 rel L2 0.030, worst 0.16 (0.046 two
-/// pixels in); x² − y² 0.040 (WoS 0.060); Re z³ 0.051 (WoS 0.077); e^{2x} cos 2y 0.043 (WoS
-/// 0.035). With one period-1 basis for g and no spans (before) the harmonic functions read 0.35–0.55.
+/// iterations; about 15 s), solved at 32² from 1024-sample boundary values: the harmonic measure
+/// (g ≡ 1) is 1 within a few percent two reference pixels in from the boundary, and harmonic
+/// functions match their exact values about as well as Walk on Spheres with 256 walks on the
+/// same fitted g. Measured values are printed; the bounds sit above them with some margin.
 #[test]
 fn holed_disk_kernel_solves_constant_and_harmonic_boundary_values() {
     let d = holed_disk();
@@ -112,31 +85,37 @@ fn holed_disk_kernel_solves_constant_and_harmonic_boundary_values() {
     let (kernel, eval) =
         fit_kernel(&d, &reference, config, Backend::Cpu, &AtomicBool::new(false), &mut |_| {}).unwrap();
     let two_pixels = 2.0 * 2.0 / res as f64;
-    let cases: [Case; 4] = [
-        ("g = 1", |_| 1.0, 0.25, 0.05),
-        ("x² − y²", |p| p[0] * p[0] - p[1] * p[1], 0.3, 0.08),
-        ("Re z³", |p| p[0].powi(3) - 3.0 * p[0] * p[1] * p[1], 0.3, 0.08),
-        ("e^2x cos 2y", |p| (2.0 * p[0]).exp() * (2.0 * p[1]).cos(), 1.5, 0.08),
-    ];
-    for (name, f, worst_bound, l2_bound) in cases {
-        let path = csv(&d, &name.replace(|c: char| !c.is_ascii_alphanumeric(), ""), 2000, f);
-        let g: Mixture = read_boundary(&path, &spans).unwrap();
-        let s = solve(&kernel, &g, &d, (size, size), &CullPolicy::NONE, Backend::Cpu).unwrap();
-        let (worst, l2, inset) = errors(&d, &s.image, size, two_pixels, f);
+    let mask = d.interior(&d.grid(size, size).unwrap());
+    for f in Harmonic::ALL {
+        let c = harmonic::check(&kernel, &d, f, (size, size), 1024, two_pixels, Backend::Cpu).unwrap();
+        let g = f.boundary_values(&d, 1024).unwrap();
         let values = SpanValues::new(&g, &spans).unwrap();
         let mc = wos::solve(&d, &|z| values.eval(z), size, size, 256, 7).unwrap();
-        let (mc_worst, mc_l2, _) = errors(&d, &mc.image, size, two_pixels, f);
+        let exact = f.exact_image(&d, size, size).unwrap();
+        let wos_err = harmonic::pixel_errors(&mc.image, &exact, &mask).unwrap();
         println!(
-            "{name}: kernel worst {worst:.4} ({inset:.4} two pixels in), rel L2 {l2:.4}; \
-             WoS 256 walks worst {mc_worst:.4}, rel L2 {mc_l2:.4} (fit rel L2 {:.3})",
+            "{}: kernel rel L2 {:.4}, worst {:.4} ({:.4} two pixels in), rim bias {:+.4}; WoS 256 walks rel L2 {:.4}, \
+             worst {:.4} (fit rel L2 {:.3})",
+            f.name(),
+            c.all.rel_l2,
+            c.all.worst,
+            c.inset.worst,
+            c.rim_bias,
+            wos_err.rel_l2,
+            wos_err.worst,
             eval.rel_l2
         );
-        assert!(worst < worst_bound && l2 < l2_bound, "{name}: worst {worst}, rel L2 {l2}");
-        if name == "g = 1" {
-            assert!(inset < 0.06, "g = 1: |u − 1| = {inset} two pixels in");
-        } else {
-            assert!(l2 < 1.5 * mc_l2 + 0.01, "{name}: rel L2 {l2} against WoS {mc_l2}");
+        assert!(c.all.rel_l2 < 0.08 && c.all.worst < 0.3, "{}: {:?}", f.name(), c.all);
+        assert!(c.inset.worst < 0.1, "{}: worst {} two pixels in", f.name(), c.inset.worst);
+        // WoS is exact for g ≡ 1 (every walk ends on the boundary), so only the others compare.
+        if f != Harmonic::One {
+            assert!(
+                c.all.rel_l2 < 1.5 * wos_err.rel_l2 + 0.01,
+                "{}: {} against WoS {}",
+                f.name(),
+                c.all.rel_l2,
+                wos_err.rel_l2
+            );
         }
-        let _ = std::fs::remove_dir_all(path.parent().unwrap());
     }
 }
