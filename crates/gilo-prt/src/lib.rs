@@ -1,0 +1,27 @@
+//! gilo-prt: precomputed radiance transfer for diffuse meshes (the paper's §5.2), part 1.
+//!
+//! - [`scene`]: the mesh, an optional ground plane, albedos, the BVH and seam groups, with a
+//!   hash that every file records; the built-in `plane-occluders` scene.
+//! - [`texels`]: the R×R equal-area octahedral texels and their clamped cosines.
+//! - [`transport`]: per-vertex transport `T_v` over the texels, direct and interreflected
+//!   (Sloan 2002), as a shardable [`gilo_core::io::ReferenceSet`].
+//! - [`envsample`], [`reference`]: the Monte Carlo ground truth under the full-resolution map
+//!   (luminance importance sampling with MIS), with its standard error.
+//! - [`sh`], [`haar`], [`gauss2d`], [`operator`]: the baselines (SH, Haar top-K, per-vertex
+//!   2D Gaussians), their projection, files and relighting.
+//! - [`csv`]: the per-vertex CSV interface.
+
+pub mod csv;
+pub mod envsample;
+pub mod gauss2d;
+pub mod haar;
+pub mod operator;
+pub mod reference;
+pub mod scene;
+pub mod sh;
+pub mod texels;
+pub mod transport;
+
+pub use operator::{Method, Operator};
+pub use scene::{PrtScene, SceneOptions};
+pub use transport::{Transport, TransportOptions};
