@@ -14,6 +14,8 @@ mod fit;
 mod mix;
 mod poisson;
 mod poisson_demo;
+mod prt;
+mod prt_report;
 mod reference;
 mod render;
 mod scene;
@@ -54,6 +56,10 @@ enum Command {
     /// Meshes for the PRT and spectral pipelines: lightmap atlases and the CPU reference render.
     #[command(subcommand)]
     Scene(scene::SceneCommand),
+    /// Precomputed radiance transfer on diffuse meshes: transport, ground truth, baselines,
+    /// relighting and the comparison page.
+    #[command(subcommand)]
+    Prt(prt::PrtCommand),
     /// Measured speed summaries (ratios within one run).
     #[command(subcommand)]
     Bench(BenchCommand),
@@ -84,6 +90,7 @@ fn run(cli: Cli) -> Result<(), GiloError> {
         Command::Spectral(cmd) => spectral::run(cmd),
         Command::Env(cmd) => env::run(cmd),
         Command::Scene(cmd) => scene::run(cmd),
+        Command::Prt(cmd) => prt::run(cmd),
         Command::Bench(BenchCommand::Core(a)) => bench_core::run(a),
         Command::Bench(BenchCommand::Fit(a)) => bench_fit::run(a),
         Command::Bench(BenchCommand::Raster(a)) => bench_raster::run(a),

@@ -9,12 +9,13 @@
 //!   (luminance importance sampling with MIS), with its standard error.
 //! - [`sh`], [`haar`], [`gauss2d`], [`operator`]: the baselines (SH, Haar top-K, per-vertex
 //!   2D Gaussians), their projection, files and relighting.
-//! - [`csv`]: the per-vertex CSV interface.
+//! - [`csv`]: the per-vertex CSV interface; [`lightmap`]: per-vertex results baked into an atlas.
 
 pub mod csv;
 pub mod envsample;
 pub mod gauss2d;
 pub mod haar;
+pub mod lightmap;
 pub mod operator;
 pub mod reference;
 pub mod scene;

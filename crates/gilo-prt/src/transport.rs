@@ -319,20 +319,3 @@ pub fn direct_vertices(scene: &PrtScene, units: &[usize], own: &[usize], bounces
     units.iter().for_each(|&u| need[scene.canonical(u)] = true);
     (0..need.len()).filter(|&v| need[v]).collect()
 }
-
-/// Reads a complete transport file and checks it against `scene` (hash, vertex count);
-/// errors name the file.
-pub fn read_transport(path: &std::path::Path, scene: &PrtScene) -> Result<(Transport, TransportProvenance)> {
-    let set = ReferenceSet::<TransportProvenance>::read(path)?;
-    let check = || -> Result<Transport> {
-        set.expect_kind(KIND)?;
-        scene.check_hash(&set.provenance.scene_hash)?;
-        let t = Transport::from_set(&set)?;
-        if t.vertices != scene.vertices() {
-            return Err(GiloError::Format(format!("{} vertices, the scene has {}", t.vertices, scene.vertices())));
-        }
-        Ok(t)
-    };
-    let t = check().map_err(|e| e.in_file(path))?;
-    Ok((t, set.provenance))
-}
