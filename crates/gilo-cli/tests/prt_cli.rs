@@ -1,0 +1,135 @@
+//! `gilo prt transport|reference|project|relight|report` end to end on tiny inputs, sharded
+//! transports merging to the unsharded bytes, and bad input giving exit 2 with the file named
+//! and nothing written.
+
+mod common;
+use common::{assert_rejected, dir, gilo, json};
+use gilo_image::Image;
+
+const BOX: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../../../shared/data/meshes/BoxTextured.glb");
+
+/// A small equirect RGB map with a bright spot, written to `path`.
+fn write_env(path: &std::path::Path) {
+    let (w, h) = (32u32, 16u32);
+    let data = (0..w * h).flat_map(|k| if k == 70 { [50.0, 40.0, 30.0] } else { [0.5, 0.6, 0.8] }).collect();
+    Image::from_data(w, h, 3, data).unwrap().write(path).unwrap();
+}
+
+fn csv_rows(path: &std::path::Path) -> Vec<String> {
+    std::fs::read_to_string(path).unwrap().lines().map(str::to_string).collect()
+}
+
+#[test]
+fn transport_shards_project_relight_reference_and_report_end_to_end() {
+    let d = dir("prt-e2e");
+    let p = |name: &str| d.join(name).display().to_string();
+    let env = d.join("env.exr");
+    write_env(&env);
+    let env = env.display().to_string();
+    let scene = ["--mesh", BOX, "--ground", "--ground-res", "3"];
+    let transport = |extra: &[&str], out: &str| {
+        let mut args = vec!["prt", "transport"];
+        args.extend(scene);
+        args.extend(["--oct-res", "8", "--spp", "2", "--bounces", "1", "--bounce-rays", "8", "-o", out]);
+        args.extend(extra);
+        json(&gilo(&args))
+    };
+    let whole = transport(&[], &p("t.safetensors"));
+    let vertices = whole["vertices"].as_u64().unwrap() as usize;
+    assert_eq!(vertices, 24 + 16);
+    for k in 0..3 {
+        transport(&["--shard", &format!("{k}/3")], &p(&format!("t{k}.safetensors")));
+    }
+    json(&gilo(&["reference", "merge", &p("t2.safetensors"), &p("t0.safetensors"), &p("t1.safetensors"), "-o", &p("m.safetensors")]));
+    assert_eq!(std::fs::read(p("t.safetensors")).unwrap(), std::fs::read(p("m.safetensors")).unwrap());
+
+    let mut relit = Vec::new();
+    for (method, floats) in [("exact", 64), ("sh:2", 4), ("haar:8", 16), ("gauss2d:1", 6)] {
+        let op = p(&format!("{}.safetensors", method.replace(':', "")));
+        let row = json(&gilo(&["prt", "project", &p("t.safetensors"), "--method", method, "--iterations", "20", "-o", &op]));
+        assert_eq!(row["floats_per_vertex"], floats);
+        let out = p(&format!("{}.csv", method.replace(':', "")));
+        let mut args = vec!["prt", "relight", "--operator", &op];
+        args.extend(scene);
+        args.extend(["--env", &env, "-o", &out]);
+        let row = json(&gilo(&args));
+        assert_eq!(row["method"], method);
+        assert!(row["relight_seconds"].as_f64().unwrap() >= 0.0);
+        let rows = csv_rows(std::path::Path::new(&out));
+        assert_eq!((rows.len(), rows[0].as_str()), (vertices + 1, "x,y,z,nx,ny,nz,r,g,b"));
+        relit.push(op);
+    }
+    let (reference_out, lightmap) = (p("ref.csv"), p("ref.exr"));
+    let mut args = vec!["prt", "reference"];
+    args.extend(scene);
+    args.extend(["--env", &env, "--spp", "32", "-o", &reference_out, "--lightmap", &lightmap, "--res", "64"]);
+    let row = json(&gilo(&args));
+    assert!(row["noise_rel_mse"].as_f64().unwrap() > 0.0);
+    assert_eq!(csv_rows(std::path::Path::new(&reference_out)).len(), vertices + 1);
+    assert_eq!(Image::read(std::path::Path::new(&lightmap)).unwrap().width, 64);
+    assert!(d.join("ref.obj").exists());
+
+    let page = p("report.html");
+    let mut args = vec!["prt", "report"];
+    args.extend(scene);
+    args.extend(["--env", &env, "--reference", &reference_out, "--size", "64x48", "-o", &page, "--operator"]);
+    args.extend(relit.iter().map(String::as_str));
+    let row = json(&gilo(&args));
+    assert_eq!(row["rows"].as_array().unwrap().len(), 4);
+    let html = std::fs::read_to_string(&page).unwrap();
+    assert!(html.contains("relative MSE") && html.contains("haar:8") && d.join("report_images/error3.png").exists());
+}
+
+#[test]
+fn prt_rejects_bad_input_with_exit_2_naming_the_file() {
+    let d = dir("prt-bad");
+    let p = |name: &str| d.join(name).display().to_string();
+    std::fs::write(d.join("flat.obj"), "v 0 0 0\nv 1 0 0\nv 2 0 0\nf 1 2 3\n").unwrap();
+    std::fs::write(d.join("fan.obj"), "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 -1 0\nv 0 0 1\nf 1 2 3\nf 1 2 4\nf 1 2 5\n").unwrap();
+    std::fs::write(d.join("nan.obj"), "v 0 0 0\nv nan 0 0\nv 0 1 0\nf 1 2 3\n").unwrap();
+    std::fs::write(d.join("tri.obj"), "v 0 0 0\nv 1 0 0\nv 0 0 -1\nf 1 3 2\n").unwrap();
+    Image::from_data(8, 4, 2, vec![1.0; 64]).unwrap().write(&d.join("two.exr")).unwrap();
+    let mut nan = vec![1.0f32; 96];
+    nan[40] = f32::NAN;
+    Image::from_data(8, 4, 3, nan).unwrap().write(&d.join("nanenv.exr")).unwrap();
+    write_env(&d.join("env.exr"));
+    let (tri, env) = (p("tri.obj"), p("env.exr"));
+    let t = p("t6.safetensors");
+    json(&gilo(&["prt", "transport", "--mesh", &tri, "--oct-res", "6", "--spp", "1", "-o", &t]));
+    let out = d.join("out.safetensors");
+    let o = out.display().to_string();
+    let transport_of = |mesh: &str| -> Vec<String> {
+        ["prt", "transport", "--mesh", mesh, "--oct-res", "4", "-o", &o].map(String::from).to_vec()
+    };
+    let cases: Vec<(Vec<String>, &str)> = vec![
+        (transport_of(&p("flat.obj")), "flat.obj"),
+        (transport_of(&p("fan.obj")), "fan.obj"),
+        (transport_of(&p("nan.obj")), "nan.obj"),
+        (["prt", "project", &t, "--method", "haar:4", "-o", &o].map(String::from).to_vec(), "t6.safetensors"),
+        (["prt", "project", &p("missing.safetensors"), "--method", "sh:2", "-o", &o].map(String::from).to_vec(), "missing.safetensors"),
+    ];
+    let cases: Vec<(Vec<&str>, &str)> = cases.iter().map(|(a, n)| (a.iter().map(String::as_str).collect(), *n)).collect();
+    assert_rejected(&cases, &out, &d);
+    let csv = d.join("out.csv");
+    let c = csv.display().to_string();
+    let relight = |mesh: &str, env: &str, ground: bool| -> Vec<String> {
+        let mut a: Vec<String> = ["prt", "relight", "--operator", &t, "--mesh", mesh, "--env", env, "-o", &c].map(String::from).to_vec();
+        if ground {
+            a.push("--ground".into());
+        }
+        a
+    };
+    let reference = |env: &str| -> Vec<String> {
+        ["prt", "reference", "--mesh", &tri, "--env", env, "--spp", "4", "-o", &c].map(String::from).to_vec()
+    };
+    let cases: Vec<(Vec<String>, &str)> = vec![
+        (relight(&tri, &p("two.exr"), false), "two.exr"),
+        (relight(&tri, &p("nanenv.exr"), false), "nanenv.exr"),
+        (relight(&tri, &env, true), "t6.safetensors"),
+        (relight(BOX, &env, false), "t6.safetensors"),
+        (reference(&p("two.exr")), "two.exr"),
+        (reference(&p("nanenv.exr")), "nanenv.exr"),
+    ];
+    let cases: Vec<(Vec<&str>, &str)> = cases.iter().map(|(a, n)| (a.iter().map(String::as_str).collect(), *n)).collect();
+    assert_rejected(&cases, &csv, &d);
+}
