@@ -6,8 +6,8 @@
 use crate::prt::{EnvArgs, SceneArgs, expect_extension, timed_relight};
 use clap::Args;
 use gilo_core::GiloError;
-use gilo_image::colormap::viridis;
 use gilo_image::colormap::srgb_to_linear;
+use gilo_image::colormap::viridis;
 use gilo_prt::csv::read_vertex_csv;
 use gilo_prt::operator::read_operator;
 use gilo_report::html::HtmlPage;
@@ -58,8 +58,12 @@ pub fn report(a: ReportArgs) -> Result<(), GiloError> {
     let image = a.env.read()?;
     let reference = read_vertex_csv(&a.reference)?;
     if reference.len() != scene.vertices() {
-        return Err(GiloError::Format(format!("{} rows for the scene's {} vertices", reference.len(), scene.vertices()))
-            .in_file(&a.reference));
+        return Err(GiloError::Format(format!(
+            "{} rows for the scene's {} vertices",
+            reference.len(),
+            scene.vertices()
+        ))
+        .in_file(&a.reference));
     }
     let mesh = scene.mesh();
     let framed: Vec<[f32; 3]> = mesh.positions[..scene.mesh_vertices().max(1).min(mesh.positions.len())].to_vec();
@@ -123,10 +127,7 @@ pub fn report(a: ReportArgs) -> Result<(), GiloError> {
         .subheading("Error: the largest channel's |method − reference| over 10% of the reference's peak")
         .images(&error_images.iter().map(|(c, p)| (c.as_str(), p.as_str())).collect::<Vec<_>>())
         .heading("Table")
-        .table(
-            &["method", "floats / vertex", "MSE", "relative MSE", "relight", "env prep", "precompute"],
-            &rows,
-        );
+        .table(&["method", "floats / vertex", "MSE", "relative MSE", "relight", "env prep", "precompute"], &rows);
     page.write(&a.output)?;
     println!("{}", json!({"output": a.output.display().to_string(), "rows": json_rows}));
     Ok(())

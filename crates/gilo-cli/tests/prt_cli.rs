@@ -40,13 +40,22 @@ fn transport_shards_project_relight_reference_and_report_end_to_end() {
     for k in 0..3 {
         transport(&["--shard", &format!("{k}/3")], &p(&format!("t{k}.safetensors")));
     }
-    json(&gilo(&["reference", "merge", &p("t2.safetensors"), &p("t0.safetensors"), &p("t1.safetensors"), "-o", &p("m.safetensors")]));
+    json(&gilo(&[
+        "reference",
+        "merge",
+        &p("t2.safetensors"),
+        &p("t0.safetensors"),
+        &p("t1.safetensors"),
+        "-o",
+        &p("m.safetensors"),
+    ]));
     assert_eq!(std::fs::read(p("t.safetensors")).unwrap(), std::fs::read(p("m.safetensors")).unwrap());
 
     let mut relit = Vec::new();
     for (method, floats) in [("exact", 64), ("sh:2", 4), ("haar:8", 16), ("gauss2d:1", 6)] {
         let op = p(&format!("{}.safetensors", method.replace(':', "")));
-        let row = json(&gilo(&["prt", "project", &p("t.safetensors"), "--method", method, "--iterations", "20", "-o", &op]));
+        let row =
+            json(&gilo(&["prt", "project", &p("t.safetensors"), "--method", method, "--iterations", "20", "-o", &op]));
         assert_eq!(row["floats_per_vertex"], floats);
         let out = p(&format!("{}.csv", method.replace(':', "")));
         let mut args = vec!["prt", "relight", "--operator", &op];
@@ -85,7 +94,8 @@ fn prt_rejects_bad_input_with_exit_2_naming_the_file() {
     let d = dir("prt-bad");
     let p = |name: &str| d.join(name).display().to_string();
     std::fs::write(d.join("flat.obj"), "v 0 0 0\nv 1 0 0\nv 2 0 0\nf 1 2 3\n").unwrap();
-    std::fs::write(d.join("fan.obj"), "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 -1 0\nv 0 0 1\nf 1 2 3\nf 1 2 4\nf 1 2 5\n").unwrap();
+    std::fs::write(d.join("fan.obj"), "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 -1 0\nv 0 0 1\nf 1 2 3\nf 1 2 4\nf 1 2 5\n")
+        .unwrap();
     std::fs::write(d.join("nan.obj"), "v 0 0 0\nv nan 0 0\nv 0 1 0\nf 1 2 3\n").unwrap();
     std::fs::write(d.join("tri.obj"), "v 0 0 0\nv 1 0 0\nv 0 0 -1\nf 1 3 2\n").unwrap();
     Image::from_data(8, 4, 2, vec![1.0; 64]).unwrap().write(&d.join("two.exr")).unwrap();
@@ -106,14 +116,19 @@ fn prt_rejects_bad_input_with_exit_2_naming_the_file() {
         (transport_of(&p("fan.obj")), "fan.obj"),
         (transport_of(&p("nan.obj")), "nan.obj"),
         (["prt", "project", &t, "--method", "haar:4", "-o", &o].map(String::from).to_vec(), "t6.safetensors"),
-        (["prt", "project", &p("missing.safetensors"), "--method", "sh:2", "-o", &o].map(String::from).to_vec(), "missing.safetensors"),
+        (
+            ["prt", "project", &p("missing.safetensors"), "--method", "sh:2", "-o", &o].map(String::from).to_vec(),
+            "missing.safetensors",
+        ),
     ];
-    let cases: Vec<(Vec<&str>, &str)> = cases.iter().map(|(a, n)| (a.iter().map(String::as_str).collect(), *n)).collect();
+    let cases: Vec<(Vec<&str>, &str)> =
+        cases.iter().map(|(a, n)| (a.iter().map(String::as_str).collect(), *n)).collect();
     assert_rejected(&cases, &out, &d);
     let csv = d.join("out.csv");
     let c = csv.display().to_string();
     let relight = |mesh: &str, env: &str, ground: bool| -> Vec<String> {
-        let mut a: Vec<String> = ["prt", "relight", "--operator", &t, "--mesh", mesh, "--env", env, "-o", &c].map(String::from).to_vec();
+        let mut a: Vec<String> =
+            ["prt", "relight", "--operator", &t, "--mesh", mesh, "--env", env, "-o", &c].map(String::from).to_vec();
         if ground {
             a.push("--ground".into());
         }
@@ -130,6 +145,7 @@ fn prt_rejects_bad_input_with_exit_2_naming_the_file() {
         (reference(&p("two.exr")), "two.exr"),
         (reference(&p("nanenv.exr")), "nanenv.exr"),
     ];
-    let cases: Vec<(Vec<&str>, &str)> = cases.iter().map(|(a, n)| (a.iter().map(String::as_str).collect(), *n)).collect();
+    let cases: Vec<(Vec<&str>, &str)> =
+        cases.iter().map(|(a, n)| (a.iter().map(String::as_str).collect(), *n)).collect();
     assert_rejected(&cases, &csv, &d);
 }

@@ -38,9 +38,11 @@ pub fn read_vertex_csv(path: &Path) -> Result<Vec<[f64; 3]>> {
     lines
         .enumerate()
         .map(|(i, line)| {
-            let v: Vec<f64> = line.split(',').map(|s| s.trim().parse::<f64>()).collect::<Result<_, _>>().map_err(|_| {
-                GiloError::Format(format!("line {}: not nine numbers", i + 2)).in_file(path)
-            })?;
+            let v: Vec<f64> = line
+                .split(',')
+                .map(|s| s.trim().parse::<f64>())
+                .collect::<Result<_, _>>()
+                .map_err(|_| GiloError::Format(format!("line {}: not nine numbers", i + 2)).in_file(path))?;
             match v[..] {
                 [_, _, _, _, _, _, r, g, b] if [r, g, b].iter().all(|x| x.is_finite()) => Ok([r, g, b]),
                 _ => Err(GiloError::Format(format!("line {}: not nine finite numbers", i + 2)).in_file(path)),

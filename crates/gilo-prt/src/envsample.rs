@@ -66,8 +66,7 @@ impl EnvSampler {
             return Err(GiloError::InvalidArgument(format!("--env-rotate {rotation_deg} is not finite")));
         }
         let (w, h, c) = (image.width as usize, image.height as usize, image.channels);
-        let rgb: Vec<[f64; 3]> =
-            image.data.chunks_exact(c).map(|p| [p[0] as f64, p[1] as f64, p[2] as f64]).collect();
+        let rgb: Vec<[f64; 3]> = image.data.chunks_exact(c).map(|p| [p[0] as f64, p[1] as f64, p[2] as f64]).collect();
         let mut columns = Vec::with_capacity(w * h);
         let mut rows = Vec::with_capacity(h);
         let mut total = 0.0;

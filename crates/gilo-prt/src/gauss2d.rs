@@ -32,7 +32,14 @@ pub struct Lobes {
 
 /// Fits K lobes to one vertex's transport `values` (R²·C, texel-major) with `iterations` steps;
 /// returns the lobes and how many collapsed.
-pub fn fit_vertex(values: &[f32], res: usize, channels: usize, k: usize, iterations: usize, seed: u64) -> Result<(Lobes, usize)> {
+pub fn fit_vertex(
+    values: &[f32],
+    res: usize,
+    channels: usize,
+    k: usize,
+    iterations: usize,
+    seed: u64,
+) -> Result<(Lobes, usize)> {
     let zero = values.iter().all(|&v| v == 0.0);
     if zero {
         let lobes = Lobes { weight: vec![0.0; k * channels], mean: vec![0.5; 2 * k], cov: [0.01, 0.0, 0.01].repeat(k) };

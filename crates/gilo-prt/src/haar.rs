@@ -29,7 +29,8 @@ pub fn haar_2d(data: &mut [f64], res: usize) {
         for j in 0..h {
             for i in 0..h {
                 let at = |x: usize, y: usize| data[y * res + x];
-                let (a, b, c, d) = (at(2 * i, 2 * j), at(2 * i + 1, 2 * j), at(2 * i, 2 * j + 1), at(2 * i + 1, 2 * j + 1));
+                let (a, b, c, d) =
+                    (at(2 * i, 2 * j), at(2 * i + 1, 2 * j), at(2 * i, 2 * j + 1), at(2 * i + 1, 2 * j + 1));
                 tmp[j * res + i] = (a + b + c + d) / 2.0;
                 tmp[j * res + i + h] = (a - b + c - d) / 2.0;
                 tmp[(j + h) * res + i] = (a + b - c - d) / 2.0;

@@ -9,6 +9,7 @@
 //!   (luminance importance sampling with MIS), with its standard error.
 //! - [`sh`], [`haar`], [`gauss2d`], [`operator`]: the baselines (SH, Haar top-K, per-vertex
 //!   2D Gaussians), their projection, files and relighting.
+//! - [`streams`]: the per-vertex seeded random streams.
 //! - [`csv`]: the per-vertex CSV interface; [`lightmap`]: per-vertex results baked into an atlas.
 
 pub mod csv;
@@ -20,6 +21,7 @@ pub mod operator;
 pub mod reference;
 pub mod scene;
 pub mod sh;
+pub mod streams;
 pub mod texels;
 pub mod transport;
 

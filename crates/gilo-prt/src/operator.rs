@@ -341,7 +341,8 @@ pub fn write_operator(op: &Operator, path: &Path) -> Result<()> {
             tensors.push(("value".into(), Dtype::F64, vec![v, c, *keep], f64_bytes(value)));
         }
         OperatorData::Gauss2d { lobes, vertices } => {
-            let cat = |f: fn(&Lobes) -> &Vec<f64>| vertices.iter().flat_map(|l| f(l).iter().copied()).collect::<Vec<_>>();
+            let cat =
+                |f: fn(&Lobes) -> &Vec<f64>| vertices.iter().flat_map(|l| f(l).iter().copied()).collect::<Vec<_>>();
             tensors.push(("weight".into(), Dtype::F64, vec![v, *lobes, c], f64_bytes(&cat(|l| &l.weight))));
             tensors.push(("mean".into(), Dtype::F64, vec![v, *lobes, 2], f64_bytes(&cat(|l| &l.mean))));
             tensors.push(("cov".into(), Dtype::F64, vec![v, *lobes, 3], f64_bytes(&cat(|l| &l.cov))));
@@ -382,7 +383,8 @@ pub fn read_operator(path: &Path) -> Result<Operator> {
 
 fn parse_operator(bytes: &[u8], path: &Path) -> Result<Operator> {
     let bad = |m: String| GiloError::Format(m);
-    let (_, header) = safetensors::SafeTensors::read_metadata(bytes).map_err(|e| bad(format!("invalid safetensors: {e}")))?;
+    let (_, header) =
+        safetensors::SafeTensors::read_metadata(bytes).map_err(|e| bad(format!("invalid safetensors: {e}")))?;
     let meta = header.metadata().clone().unwrap_or_default();
     if meta.get("format").map(String::as_str) == Some(gilo_core::io::REFERENCE_TAG) {
         let set = gilo_core::io::ReferenceSet::<TransportProvenance>::parse(bytes)?;
@@ -415,7 +417,11 @@ fn parse_operator(bytes: &[u8], path: &Path) -> Result<Operator> {
     let tensor = |name: &str, dtype: Dtype, shape: &[usize]| -> Result<Vec<u8>> {
         let t = file.tensor(name).map_err(|_| bad(format!("missing tensor \"{name}\"")))?;
         if t.dtype() != dtype || t.shape() != shape {
-            return Err(bad(format!("tensor \"{name}\" is {:?} {:?}, expected {dtype:?} {shape:?}", t.dtype(), t.shape())));
+            return Err(bad(format!(
+                "tensor \"{name}\" is {:?} {:?}, expected {dtype:?} {shape:?}",
+                t.dtype(),
+                t.shape()
+            )));
         }
         Ok(t.data().to_vec())
     };

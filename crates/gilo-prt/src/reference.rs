@@ -19,7 +19,7 @@
 
 use crate::envsample::EnvSampler;
 use crate::scene::PrtScene;
-use gilo_core::synthetic::Rng;
+use crate::streams::{REFERENCE_SALT, vertex_stream};
 use gilo_core::{GiloError, Result};
 use gilo_scene::sampling::cosine_hemisphere;
 use rayon::prelude::*;
@@ -45,15 +45,6 @@ impl VertexRadiance {
     }
 }
 
-/// A stream per (seed, pass, vertex), distinct from the transport's.
-fn stream(seed: u64, pass: u64, vertex: usize) -> Rng {
-    let mut mix = Rng::new(seed ^ 0x5EED_0F_4EF5 ^ pass.wrapping_mul(0x9FB2_1C65_1E98_DF25));
-    let base = mix.next_u64();
-    let mut rng = Rng::new(base ^ (vertex as u64).wrapping_mul(0xC2B2_AE3D_27D4_EB4F));
-    rng.next_u64();
-    rng
-}
-
 /// Mean and standard error of the mean of per-sample RGB values.
 fn mean_and_error(sum: [f64; 3], sum_sq: [f64; 3], n: u32) -> ([f64; 3], [f64; 3]) {
     let n = n as f64;
@@ -69,7 +60,7 @@ fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
 /// The direct estimate at vertex `v` (module docs): radiance, standard error, rays.
 fn direct(scene: &PrtScene, env: &EnvSampler, spp: u32, seed: u64, v: usize) -> ([f64; 3], [f64; 3], u64) {
     let (origin, n) = scene.origin(v);
-    let mut rng = stream(seed, 0, v);
+    let mut rng = vertex_stream(seed ^ REFERENCE_SALT, 0, v);
     let (mut sum, mut sum_sq, mut rays) = ([0.0; 3], [0.0; 3], 0u64);
     let contribution = |d: [f64; 3], own_env: bool, rays: &mut u64| -> [f64; 3] {
         let cos = dot(n, d);
@@ -108,7 +99,7 @@ fn direct(scene: &PrtScene, env: &EnvSampler, spp: u32, seed: u64, v: usize) -> 
 /// One bounce pass at vertex `v` from the previous pass's per-vertex radiance.
 fn bounce(scene: &PrtScene, prev: &[[f64; 3]], spp: u32, seed: u64, pass: u32, v: usize) -> ([f64; 3], [f64; 3]) {
     let (origin, n) = scene.origin(v);
-    let mut rng = stream(seed, pass as u64, v);
+    let mut rng = vertex_stream(seed ^ REFERENCE_SALT, pass as u64, v);
     let (mut sum, mut sum_sq) = ([0.0; 3], [0.0; 3]);
     for _ in 0..spp {
         let d = cosine_hemisphere(n, rng.uniform(0.0, 1.0), rng.uniform(0.0, 1.0));

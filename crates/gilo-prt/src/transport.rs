@@ -22,12 +22,12 @@
 //! ([`PrtScene::canonical`]); the others copy it.
 
 use crate::scene::PrtScene;
+use crate::streams::vertex_stream;
 use crate::texels::OctGrid;
 use gilo_core::io::{ReferenceSet, Shard, SliceLayout};
-use gilo_core::synthetic::Rng;
 use gilo_core::{GiloError, Result};
-use gilo_scene::sampling::cosine_hemisphere;
 use gilo_scene::directions::square_to_sphere;
+use gilo_scene::sampling::cosine_hemisphere;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -130,15 +130,6 @@ pub struct TransportRun {
     pub rays: u64,
 }
 
-/// A stream per (seed, pass, vertex).
-fn stream(seed: u64, pass: u64, vertex: usize) -> Rng {
-    let mut mix = Rng::new(seed ^ pass.wrapping_mul(0xD1B5_4A32_D192_ED03));
-    let base = mix.next_u64();
-    let mut rng = Rng::new(base ^ (vertex as u64).wrapping_mul(0xA24B_AED4_963E_E407));
-    rng.next_u64();
-    rng
-}
-
 /// The stratification `a × b = S` with `a` the largest divisor of S not above √S.
 fn strata(spp: u32) -> (u32, u32) {
     let a = (1..=spp).take_while(|a| a * a <= spp).filter(|a| spp.is_multiple_of(*a)).last().unwrap_or(1);
@@ -149,7 +140,7 @@ fn strata(spp: u32) -> (u32, u32) {
 /// traced.
 fn direct_visibility(scene: &PrtScene, grid: &OctGrid, opts: &TransportOptions, v: usize) -> (Vec<f32>, u64) {
     let (origin, n) = scene.origin(v);
-    let mut rng = stream(opts.seed, 0, v);
+    let mut rng = vertex_stream(opts.seed, 0, v);
     let (a, b) = strata(opts.spp);
     let r = grid.res() as f64;
     let mut rays = 0u64;
@@ -216,7 +207,7 @@ pub fn bounce_pass(
             let len = prev[scene.canonical(v)].len();
             let mut acc = vec![0.0f32; len];
             let (origin, n) = scene.origin(v);
-            let mut rng = stream(seed, pass as u64, v);
+            let mut rng = vertex_stream(seed, pass as u64, v);
             for _ in 0..bounce_rays {
                 let d = cosine_hemisphere(n, rng.uniform(0.0, 1.0), rng.uniform(0.0, 1.0));
                 if let Some((tri, beta)) = scene.hit(origin, d) {

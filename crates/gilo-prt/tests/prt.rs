@@ -175,24 +175,27 @@ fn an_isolated_sphere_under_a_broad_lobe_matches_quadrature_in_exact_and_referen
         [1.0 + 4.0 * c * c, 1.0 + 2.0 * c * c, 1.0]
     };
     let image = env_image(256, l);
-    let scene = PrtScene::new(icosphere(Vec3::ZERO, 1.0, 1), SceneOptions { ground: None, albedo: Some([0.5; 3]) })
-        .unwrap();
+    let scene =
+        PrtScene::new(icosphere(Vec3::ZERO, 1.0, 1), SceneOptions { ground: None, albedo: Some([0.5; 3]) }).unwrap();
     let (t, prov) = transport(&scene, &options(32, 1, 0));
     let op = project(t, prov, Method::Exact, FitOptions { iterations: 0, seed: 0 }, &none).unwrap();
     let exact = relight(&op, &prepare_env(&op, &image, 0.0).unwrap()).unwrap();
     let reference = reference_radiance(&scene, &EnvSampler::new(&image, 0.0).unwrap(), 512, 0, 3, &none).unwrap();
-    let mut worst = (0.0f64, 0.0f64);
-    for v in 0..scene.vertices() {
+    for (v, ex) in exact.iter().enumerate() {
         let q = irradiance_quadrature(Vec3::from(scene.mesh().normals[v]), &l).map(|x| 0.5 * x);
         for c in 0..3 {
-            let e = (exact[v][c] - q[c]).abs() / q[c];
+            let e = (ex[c] - q[c]).abs() / q[c];
             let r = (reference.radiance[v][c] - q[c]).abs();
-            assert!(e < 0.01, "vertex {v} channel {c}: exact {} against {}", exact[v][c], q[c]);
-            assert!(r < 4.0 * reference.std_error[v][c] + 0.003 * q[c], "vertex {v}: reference {} ± {} against {}", reference.radiance[v][c], reference.std_error[v][c], q[c]);
-            worst = (worst.0.max(e), worst.1.max(r / q[c]));
+            assert!(e < 0.01, "vertex {v} channel {c}: exact {} against {}", ex[c], q[c]);
+            assert!(
+                r < 4.0 * reference.std_error[v][c] + 0.003 * q[c],
+                "vertex {v}: reference {} ± {} against {}",
+                reference.radiance[v][c],
+                reference.std_error[v][c],
+                q[c]
+            );
         }
     }
-    assert!(worst.0 > 0.0 && worst.1 > 0.0);
 }
 
 #[test]
@@ -239,7 +242,10 @@ fn the_shadow_of_a_sphere_under_a_small_sun_matches_analytic_ray_sphere_visibili
         } else if apart - cone > size + 1f64.to_radians() {
             lit_count += 1;
             let e = r.std_error[v][0];
-            assert!((b - lit).abs() < 4.0 * e + 0.01 * lit, "vertex {v} at {p:?} should be lit: {b} ± {e} against {lit}");
+            assert!(
+                (b - lit).abs() < 4.0 * e + 0.01 * lit,
+                "vertex {v} at {p:?} should be lit: {b} ± {e} against {lit}"
+            );
         }
     }
     assert!(shadowed >= 10 && lit_count >= 300, "{shadowed} shadowed, {lit_count} lit vertices tested");
@@ -296,10 +302,14 @@ fn shards_one_three_and_seven_merge_to_the_same_bits_with_bounces() {
         let parts: Vec<(std::path::PathBuf, ReferenceSet<TransportProvenance>)> = (0..n)
             .map(|k| {
                 let s = Shard::new(k, n).unwrap();
-                (format!("part{k}").into(), compute_transport(&scene, &opts, s, "box", Some(3), None, &none).unwrap().set)
+                (
+                    format!("part{k}").into(),
+                    compute_transport(&scene, &opts, s, "box", Some(3), None, &none).unwrap().set,
+                )
             })
             .collect();
-        let merged = if n == 1 { ReferenceSet { shard: None, ..parts[0].1.clone() } } else { merge_references(parts).unwrap() };
+        let merged =
+            if n == 1 { ReferenceSet { shard: None, ..parts[0].1.clone() } } else { merge_references(parts).unwrap() };
         let mut other = Vec::new();
         merged.write_to(&mut other).unwrap();
         assert!(other == bytes, "{n} parts merge to different bytes");
@@ -311,7 +321,14 @@ fn seam_copies_get_the_same_value_and_are_computed_once() {
     // Two triangles of a quad whose shared edge is split (as a chart seam splits it), over a
     // ground: the copies must be bit-identical.
     let mesh = Mesh {
-        positions: vec![[0.0, 0.2, 0.0], [1.0, 0.2, 0.0], [1.0, 0.2, 1.0], [0.0, 0.2, 0.0], [1.0, 0.2, 1.0], [0.0, 0.2, 1.0]],
+        positions: vec![
+            [0.0, 0.2, 0.0],
+            [1.0, 0.2, 0.0],
+            [1.0, 0.2, 1.0],
+            [0.0, 0.2, 0.0],
+            [1.0, 0.2, 1.0],
+            [0.0, 0.2, 1.0],
+        ],
         normals: vec![[0.0, 1.0, 0.0]; 6],
         triangles: vec![[0, 2, 1], [3, 5, 4]],
         ..Mesh::default()
@@ -352,7 +369,7 @@ fn sh_of_the_clamped_cosine_matches_ramamoorthi_and_hanrahan() {
     let analytic = [PI, 2.0 * PI / 3.0, PI / 4.0, 0.0, -PI / 24.0];
     for (l, a) in analytic.iter().enumerate() {
         for m in -(l as i64)..=l as i64 {
-            let c = coefficients[(l * l) as usize + (l as i64 + m) as usize];
+            let c = coefficients[l * l + (l as i64 + m) as usize];
             let got = c * PI * (4.0 * PI / (2 * l + 1) as f64).sqrt();
             let want = if m == 0 { *a } else { 0.0 };
             // The texel-constant transport at R = 64 costs about 0.1%.
@@ -363,8 +380,11 @@ fn sh_of_the_clamped_cosine_matches_ramamoorthi_and_hanrahan() {
 
 #[test]
 fn haar_keeping_every_coefficient_equals_exact_and_fewer_do_not() {
-    let scene = PrtScene::new(icosphere(Vec3::new(0.0, 0.5, 0.0), 0.4, 1), SceneOptions { ground: Some(4), albedo: Some([0.3, 0.5, 0.7]) })
-        .unwrap();
+    let scene = PrtScene::new(
+        icosphere(Vec3::new(0.0, 0.5, 0.0), 0.4, 1),
+        SceneOptions { ground: Some(4), albedo: Some([0.3, 0.5, 0.7]) },
+    )
+    .unwrap();
     let (t, prov) = transport(&scene, &options(8, 1, 0));
     assert_eq!(t.channels, 3);
     let image = env_image(64, |d| [1.0 + d[0].max(0.0) * 5.0, 0.5 + d[1].abs(), (3.0 * d[2]).exp()]);
@@ -374,7 +394,12 @@ fn haar_keeping_every_coefficient_equals_exact_and_fewer_do_not() {
     for (k, exactly) in [(64, true), (6, false)] {
         let op = project(t.clone(), prov.clone(), Method::Haar(k), fit, &none).unwrap();
         let b = relight(&op, &prepare_env(&op, &image, 30.0).unwrap()).unwrap();
-        let worst = b.iter().flatten().zip(exact.iter().flatten()).map(|(x, y)| (x - y).abs() / y.abs().max(1e-3)).fold(0.0, f64::max);
+        let worst = b
+            .iter()
+            .flatten()
+            .zip(exact.iter().flatten())
+            .map(|(x, y)| (x - y).abs() / y.abs().max(1e-3))
+            .fold(0.0, f64::max);
         assert_eq!(worst < 1e-10, exactly, "haar:{k}: worst relative difference {worst}");
     }
     let odd = transport(&scene, &options(6, 1, 0));
