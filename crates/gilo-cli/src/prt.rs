@@ -59,6 +59,9 @@ pub struct SceneArgs {
     /// else 0.8].
     #[arg(long)]
     pub albedo: Option<String>,
+    /// Accepts edges shared by more than two triangles (interiors built as triangle soups).
+    #[arg(long)]
+    pub allow_non_manifold: bool,
 }
 
 impl SceneArgs {
@@ -67,7 +70,11 @@ impl SceneArgs {
         let albedo = self.albedo.as_deref().map(parse_albedo).transpose()?;
         match (&self.mesh, self.scene.as_deref()) {
             (Some(path), _) => {
-                let options = SceneOptions { ground: self.ground.then_some(self.ground_res), albedo };
+                let options = SceneOptions {
+                    ground: self.ground.then_some(self.ground_res),
+                    albedo,
+                    allow_non_manifold: self.allow_non_manifold,
+                };
                 Ok((PrtScene::read(path, options)?, path.display().to_string()))
             }
             (None, Some("plane-occluders")) => {
@@ -284,11 +291,14 @@ fn write_outputs(
     Ok(Some(obj))
 }
 
+/// Checks the names of a per-vertex CSV output and its optional lightmap.
+fn check_outputs(output: &Path, lightmap: &LightmapArgs) -> Result<(), GiloError> {
+    expect_extension(output, "csv", "-o")?;
+    lightmap.lightmap.as_deref().map_or(Ok(()), |p| expect_extension(p, "exr", "--lightmap"))
+}
+
 fn reference(a: ReferenceArgs) -> Result<(), GiloError> {
-    expect_extension(&a.output, "csv", "-o")?;
-    if let Some(p) = &a.lightmap.lightmap {
-        expect_extension(p, "exr", "--lightmap")?;
-    }
+    check_outputs(&a.output, &a.lightmap)?;
     let (scene, name) = a.scene.load()?;
     let image = a.env.read()?;
     let env = EnvSampler::new(&image, a.env.env_rotate).map_err(|e| e.in_file(&a.env.env))?;
@@ -314,7 +324,7 @@ fn reference(a: ReferenceArgs) -> Result<(), GiloError> {
                "output": a.output.display().to_string(), "vertices": scene.vertices(), "spp": a.spp,
                "bounces": a.bounces, "rays": r.rays, "seconds": seconds,
                "rays_per_second": r.rays as f64 / seconds.max(1e-12),
-               "noise_rel_mse": r.noise_rel_mse(), "mean_relative_std_error": mean_rel_error,
+               "env_peak_to_mean": env.peak_to_mean(), "noise_rel_mse": r.noise_rel_mse(), "mean_relative_std_error": mean_rel_error,
                "atlas": atlas.map(|p| p.display().to_string())})
     );
     Ok(())
@@ -357,10 +367,7 @@ fn project_cmd(a: ProjectArgs) -> Result<(), GiloError> {
 }
 
 fn relight_cmd(a: RelightArgs) -> Result<(), GiloError> {
-    expect_extension(&a.output, "csv", "-o")?;
-    if let Some(p) = &a.lightmap.lightmap {
-        expect_extension(p, "exr", "--lightmap")?;
-    }
+    check_outputs(&a.output, &a.lightmap)?;
     let (scene, name) = a.scene.load()?;
     let image = a.env.read()?;
     let op = read_operator(&a.operator)?;

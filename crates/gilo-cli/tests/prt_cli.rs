@@ -124,6 +124,10 @@ fn prt_rejects_bad_input_with_exit_2_naming_the_file() {
     let cases: Vec<(Vec<&str>, &str)> =
         cases.iter().map(|(a, n)| (a.iter().map(String::as_str).collect(), *n)).collect();
     assert_rejected(&cases, &out, &d);
+    // An interior built as a triangle soup is accepted when asked for.
+    let fan = p("fan.obj");
+    let soup = p("soup.safetensors");
+    json(&gilo(&["prt", "transport", "--mesh", &fan, "--allow-non-manifold", "--oct-res", "2", "-o", &soup]));
     let csv = d.join("out.csv");
     let c = csv.display().to_string();
     let relight = |mesh: &str, env: &str, ground: bool| -> Vec<String> {

@@ -126,6 +126,13 @@ impl EnvSampler {
         [sin_theta * phi.cos(), cos_theta, sin_theta * phi.sin()]
     }
 
+    /// The brightest pixel's luminance over the map's mean luminance `Σ Y ΔΩ / 4π` (a sun gives
+    /// thousands; 0 for a black map).
+    pub fn peak_to_mean(&self) -> f64 {
+        let peak = self.rgb.iter().map(|&p| luminance(p)).fold(0.0, f64::max);
+        if self.total > 0.0 { peak * 4.0 * PI / self.total } else { 0.0 }
+    }
+
     /// `∫ L dω` per channel (the exact integral of the piecewise-constant map).
     pub fn integral(&self) -> [f64; 3] {
         let mut sum = [0.0; 3];

@@ -33,6 +33,9 @@ pub struct SceneOptions {
     pub ground: Option<u32>,
     /// Albedo for every vertex (mesh and ground), overriding the file's.
     pub albedo: Option<[f32; 3]>,
+    /// Accept edges shared by more than two triangles (interiors modelled as triangle soups),
+    /// with a warning, instead of rejecting the mesh.
+    pub allow_non_manifold: bool,
 }
 
 /// A mesh with a ground, albedos, a BVH and seam groups, ready for transport.
@@ -59,7 +62,7 @@ impl PrtScene {
     /// `[0, 1]`), adds the ground and the albedo, builds the BVH.
     pub fn new(mesh: Mesh, options: SceneOptions) -> Result<Self> {
         mesh.validate()?;
-        check_geometry(&mesh)?;
+        check_geometry(&mesh, options.allow_non_manifold)?;
         if let Some(a) = options.albedo {
             check_albedo(&a, "--albedo")?;
         }
@@ -103,7 +106,7 @@ impl PrtScene {
             mesh.normals.extend(boxed.normals);
             mesh.triangles.extend(boxed.triangles.iter().map(|t| t.map(|i| i + offset)));
         }
-        Self::new(mesh, SceneOptions { ground: None, albedo })
+        Self::new(mesh, SceneOptions { ground: None, albedo, allow_non_manifold: false })
     }
 
     /// The scene's mesh (mesh vertices, then the ground's).
@@ -214,12 +217,13 @@ pub fn parse_albedo(text: &str) -> Result<[f32; 3]> {
     Ok(a)
 }
 
-/// Rejects meshes whose triangles all have zero area, and non-manifold ones: an edge (between
-/// welded positions) shared by more than two triangles of non-zero area.
-fn check_geometry(mesh: &Mesh) -> Result<()> {
+/// Rejects meshes whose triangles all have zero area, and (unless `allow_non_manifold`, which
+/// logs their count) non-manifold ones: an edge (between welded positions) shared by more than
+/// two triangles of non-zero area.
+fn check_geometry(mesh: &Mesh, allow_non_manifold: bool) -> Result<()> {
     let key = |v: u32| mesh.positions[v as usize].map(f32::to_bits);
     let mut edges: HashMap<([u32; 3], [u32; 3]), u32> = HashMap::new();
-    let mut with_area = 0usize;
+    let (mut with_area, mut non_manifold) = (0usize, 0usize);
     for (t, tri) in mesh.triangles.iter().enumerate() {
         let [a, b, c] = mesh.triangle(t);
         if (b - a).cross(c - a).length_squared() <= 0.0 {
@@ -230,14 +234,21 @@ fn check_geometry(mesh: &Mesh) -> Result<()> {
             let (p, q) = (key(tri[k]), key(tri[(k + 1) % 3]));
             let count = edges.entry(if p < q { (p, q) } else { (q, p) }).or_default();
             *count += 1;
-            if *count > 2 {
-                return Err(GiloError::Format(format!(
-                    "the mesh is not manifold: the edge {:?}–{:?} of triangle {t} borders more than two triangles",
-                    mesh.positions[tri[k] as usize],
-                    mesh.positions[tri[(k + 1) % 3] as usize]
-                )));
+            if *count == 3 {
+                non_manifold += 1;
+                if !allow_non_manifold {
+                    return Err(GiloError::Format(format!(
+                        "the mesh is not manifold: the edge {:?}–{:?} of triangle {t} borders more than two \
+                         triangles (--allow-non-manifold accepts it)",
+                        mesh.positions[tri[k] as usize],
+                        mesh.positions[tri[(k + 1) % 3] as usize]
+                    )));
+                }
             }
         }
+    }
+    if non_manifold > 0 {
+        tracing::warn!("{non_manifold} edges border more than two triangles (accepted: --allow-non-manifold)");
     }
     if with_area == 0 {
         return Err(GiloError::Format("the mesh is degenerate: every triangle has zero area".into()));

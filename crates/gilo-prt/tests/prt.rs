@@ -147,7 +147,8 @@ fn irradiance_quadrature(n: Vec3, l: &dyn Fn([f64; 3]) -> [f64; 3]) -> [f64; 3] 
 fn an_unoccluded_vertex_facing_up_has_unit_transport_mass_and_exit_radiance_rho() {
     let mesh = plane(1, 1.0);
     let rho = 0.6;
-    let scene = PrtScene::new(mesh, SceneOptions { ground: None, albedo: Some([rho; 3]) }).unwrap();
+    let scene =
+        PrtScene::new(mesh, SceneOptions { ground: None, albedo: Some([rho; 3]), allow_non_manifold: false }).unwrap();
     let (t, prov) = transport(&scene, &options(16, 4, 0));
     for v in 0..t.vertices {
         let mass: f64 = t.vertex(v).iter().map(|&x| x as f64).sum::<f64>() / 256.0;
@@ -175,8 +176,11 @@ fn an_isolated_sphere_under_a_broad_lobe_matches_quadrature_in_exact_and_referen
         [1.0 + 4.0 * c * c, 1.0 + 2.0 * c * c, 1.0]
     };
     let image = env_image(256, l);
-    let scene =
-        PrtScene::new(icosphere(Vec3::ZERO, 1.0, 1), SceneOptions { ground: None, albedo: Some([0.5; 3]) }).unwrap();
+    let scene = PrtScene::new(
+        icosphere(Vec3::ZERO, 1.0, 1),
+        SceneOptions { ground: None, albedo: Some([0.5; 3]), allow_non_manifold: false },
+    )
+    .unwrap();
     let (t, prov) = transport(&scene, &options(32, 1, 0));
     let op = project(t, prov, Method::Exact, FitOptions { iterations: 0, seed: 0 }, &none).unwrap();
     let exact = relight(&op, &prepare_env(&op, &image, 0.0).unwrap()).unwrap();
@@ -211,7 +215,8 @@ fn the_shadow_of_a_sphere_under_a_small_sun_matches_analytic_ray_sphere_visibili
     let cone = 2.5f64.to_radians();
     let l = move |d: [f64; 3]| if glam::DVec3::from(d).dot(sun) > cone.cos() { [500.0; 3] } else { [0.0; 3] };
     let image = env_image(1024, l);
-    let scene = PrtScene::new(mesh, SceneOptions { ground: None, albedo: Some([0.5; 3]) }).unwrap();
+    let scene =
+        PrtScene::new(mesh, SceneOptions { ground: None, albedo: Some([0.5; 3]), allow_non_manifold: false }).unwrap();
     let r = reference_radiance(&scene, &EnvSampler::new(&image, 0.0).unwrap(), 64, 0, 5, &none).unwrap();
     // The lit value: (ρ/π) Σ L cos ΔΩ over the map's own pixels (the sun is a few pixels).
     let (w, h) = (image.width, image.height);
@@ -259,7 +264,8 @@ fn bounces_in_a_closed_white_box_follow_the_geometric_series() {
     inside.triangles.iter_mut().for_each(|t| t.swap(1, 2));
     inside.generate_smooth_normals();
     let rho = 0.7f32;
-    let scene = PrtScene::new(inside, SceneOptions { ground: None, albedo: Some([rho; 3]) }).unwrap();
+    let scene = PrtScene::new(inside, SceneOptions { ground: None, albedo: Some([rho; 3]), allow_non_manifold: false })
+        .unwrap();
     let own = scene.own_vertices();
     let len = 16;
     // Emitted exit transport 1 everywhere; each pass must give ρ times the previous one
@@ -282,7 +288,8 @@ fn bounces_in_a_closed_white_box_follow_the_geometric_series() {
     open.triangles.retain(|t| open.normals[t[0] as usize][1] <= 0.5);
     open.triangles.iter_mut().for_each(|t| t.swap(1, 2));
     open.generate_smooth_normals();
-    let scene = PrtScene::new(open, SceneOptions { ground: None, albedo: Some([rho; 3]) }).unwrap();
+    let scene =
+        PrtScene::new(open, SceneOptions { ground: None, albedo: Some([rho; 3]), allow_non_manifold: false }).unwrap();
     let own = scene.own_vertices();
     let prev = vec![vec![1.0f32; len]; scene.vertices()];
     let next = bounce_pass(&scene, &prev, &own, 64, 3, 1, &none);
@@ -293,7 +300,7 @@ fn bounces_in_a_closed_white_box_follow_the_geometric_series() {
 fn shards_one_three_and_seven_merge_to_the_same_bits_with_bounces() {
     let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../../../shared/data/meshes/BoxTextured.glb");
     let mesh = Mesh::read(std::path::Path::new(path)).unwrap();
-    let scene = PrtScene::new(mesh, SceneOptions { ground: Some(3), albedo: None }).unwrap();
+    let scene = PrtScene::new(mesh, SceneOptions { ground: Some(3), albedo: None, allow_non_manifold: false }).unwrap();
     let opts = options(4, 2, 1);
     let whole = compute_transport(&scene, &opts, Shard::WHOLE, "box", Some(3), None, &none).unwrap().set;
     let mut bytes = Vec::new();
@@ -335,7 +342,9 @@ fn seam_copies_get_the_same_value_and_are_computed_once() {
     };
     let mut tilted = mesh.clone();
     tilted.normals = vec![Vec3::new(0.3, 1.0, 0.0).normalize().to_array(); 6];
-    let scene = PrtScene::new(tilted, SceneOptions { ground: Some(2), albedo: Some([0.5; 3]) }).unwrap();
+    let scene =
+        PrtScene::new(tilted, SceneOptions { ground: Some(2), albedo: Some([0.5; 3]), allow_non_manifold: false })
+            .unwrap();
     let (t, _) = transport(&scene, &options(8, 4, 1));
     assert_eq!(t.vertex(0), t.vertex(3));
     assert_eq!(t.vertex(2), t.vertex(4));
@@ -382,7 +391,7 @@ fn sh_of_the_clamped_cosine_matches_ramamoorthi_and_hanrahan() {
 fn haar_keeping_every_coefficient_equals_exact_and_fewer_do_not() {
     let scene = PrtScene::new(
         icosphere(Vec3::new(0.0, 0.5, 0.0), 0.4, 1),
-        SceneOptions { ground: Some(4), albedo: Some([0.3, 0.5, 0.7]) },
+        SceneOptions { ground: Some(4), albedo: Some([0.3, 0.5, 0.7]), allow_non_manifold: false },
     )
     .unwrap();
     let (t, prov) = transport(&scene, &options(8, 1, 0));
