@@ -351,8 +351,9 @@ fn project_cmd(a: ProjectArgs) -> Result<(), GiloError> {
     projected.stats["seconds"] = json!(seconds);
     match a.method {
         Method::Exact => {
-            // The exact operator is the transport file itself.
-            std::fs::copy(&a.transport, &a.output).map(|_| ()).map_err(|e| GiloError::Io(e).in_file(&a.output))?
+            // The exact operator is the transport file itself, copied atomically.
+            let bytes = std::fs::read(&a.transport).map_err(|e| GiloError::Io(e).in_file(&a.transport))?;
+            gilo_core::io::write_atomically(&a.output, &bytes)?
         }
         _ => write_operator(&projected, &a.output)?,
     }
