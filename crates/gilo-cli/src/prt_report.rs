@@ -29,6 +29,10 @@ pub struct ReportArgs {
     /// Operator files to compare (transports or projections).
     #[arg(long, required = true, num_args = 1..)]
     operator: Vec<PathBuf>,
+    /// Pinhole camera `ex,ey,ez,tx,ty,tz[,fov_y_degrees]` (y up) [default: framing the mesh
+    /// without its ground].
+    #[arg(long, allow_hyphen_values = true)]
+    camera: Option<String>,
     /// Image size of the renders, WxH.
     #[arg(long, default_value = "320x240")]
     size: String,
@@ -54,6 +58,7 @@ fn errors(x: &[[f64; 3]], reference: &[[f64; 3]]) -> (f64, f64) {
 pub fn report(a: ReportArgs) -> Result<(), GiloError> {
     expect_extension(&a.output, "html", "-o")?;
     let (width, height) = crate::args::parse_size(&a.size)?;
+    let camera = a.camera.as_deref().map(crate::scene::parse_camera).transpose()?;
     let (scene, name) = a.scene.load()?;
     let image = a.env.read()?;
     let reference = read_vertex_csv(&a.reference)?;
@@ -68,7 +73,10 @@ pub fn report(a: ReportArgs) -> Result<(), GiloError> {
     let mesh = scene.mesh();
     let framed: Vec<[f32; 3]> = mesh.positions[..scene.mesh_vertices().max(1).min(mesh.positions.len())].to_vec();
     let bounds = gilo_scene::Mesh { positions: framed, ..Default::default() }.bounds();
-    let camera = Camera::framing(bounds, width, height)?;
+    let camera = match camera {
+        Some(c) => c,
+        None => Camera::framing(bounds, width, height)?,
+    };
     let stem = a.output.file_stem().and_then(|s| s.to_str()).unwrap_or("report").to_string();
     let folder = a.output.with_file_name(format!("{stem}_images"));
     std::fs::create_dir_all(&folder).map_err(|e| GiloError::Io(e).in_file(&folder))?;

@@ -70,7 +70,7 @@ pub fn run(cmd: SceneCommand) -> Result<(), GiloError> {
 }
 
 /// Parses `--camera ex,ey,ez,tx,ty,tz[,fov]`.
-fn parse_camera(text: &str) -> Result<Camera, GiloError> {
+pub fn parse_camera(text: &str) -> Result<Camera, GiloError> {
     let v: Vec<f32> = parse_list(text, "--camera")?;
     let fov = match v.len() {
         6 => DEFAULT_FOV_Y_DEG,

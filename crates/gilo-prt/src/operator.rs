@@ -171,7 +171,7 @@ pub fn project(
     let (res, c, v) = (transport.res, transport.channels, transport.vertices);
     let mut stats = json!({});
     let data = match method {
-        Method::Exact => OperatorData::Exact(transport.clone()),
+        Method::Exact => OperatorData::Exact(transport),
         Method::Sh(order) => {
             let weights = texel_weights(&OctGrid::new(res), order);
             let per: Vec<Vec<f64>> = (0..v)
