@@ -261,7 +261,7 @@ pub fn compute_transport(
         rays_of[v] += rays;
         total[v] = values;
     }
-    let mut prev = total.clone();
+    let mut prev = if opts.bounces > 0 { total.clone() } else { Vec::new() };
     for pass in 1..=opts.bounces {
         let next = bounce_pass(scene, &prev, &own, opts.bounce_rays, opts.seed, pass, progress);
         for (&v, (values, rays)) in own.iter().zip(&next) {
