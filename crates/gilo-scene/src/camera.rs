@@ -86,10 +86,16 @@ impl Camera {
 
     /// The unit world direction of the ray through the centre of pixel `(i, j)`.
     pub fn ray_direction(&self, i: u32, j: u32, width: u32, height: u32) -> [f32; 3] {
+        self.ray_direction_at(i as f32 + 0.5, j as f32 + 0.5, width, height)
+    }
+
+    /// The unit world direction of the ray through the image point `(px, py)` in pixel units
+    /// (pixel `(i, j)` covers `[i, i + 1) × [j, j + 1)`), for jittered samples.
+    pub fn ray_direction_at(&self, px: f32, py: f32, width: u32, height: u32) -> [f32; 3] {
         let t = (self.fov_y_deg / 2.0).to_radians().tan();
         let aspect = width as f32 / height as f32;
-        let x = (2.0 * (i as f32 + 0.5) / width as f32 - 1.0) * aspect * t;
-        let y = (1.0 - 2.0 * (j as f32 + 0.5) / height as f32) * t;
+        let x = (2.0 * px / width as f32 - 1.0) * aspect * t;
+        let y = (1.0 - 2.0 * py / height as f32) * t;
         let [r, u, f] = self.frame();
         (x * r + y * u + f).normalize().to_array()
     }

@@ -7,6 +7,8 @@
 //! - [`reflected`]: closed-form colours of k bounces (FWD and BWD), and their dense references.
 //! - [`colour`], [`dense`], [`baseline`], [`bias`]: CIELAB/CIEDE2000, dense grids, the
 //!   piecewise-constant baseline, and the Fig. 24 bias table.
+//! - [`render`]: the spectral path tracer and its estimators (HWSS, BWD, FWD, stochastic
+//!   summation, the dense reference).
 
 pub mod baseline;
 pub mod bias;
@@ -16,6 +18,7 @@ pub mod dense;
 pub mod material_fit;
 pub mod measured;
 pub mod reflected;
+pub mod render;
 pub mod spectrum_fit;
 pub mod table;
 
