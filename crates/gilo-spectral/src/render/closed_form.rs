@@ -140,11 +140,11 @@ impl<'a> PathSpectrum<'a> for Fwd<'a> {
         for l in &self.importance {
             let gaussian = [Lobe1 { weight: 1.0, mean: l.mean, var: l.var }];
             let n = hybrid_apply_transpose_into(&m.small, &gaussian, &mut self.single)?;
-            self.next.extend(
-                self.single[..n]
-                    .iter()
-                    .map(|o| CmfLobe { weights: l.weights.map(|w| w * o.weight), mean: o.mean, var: o.var }),
-            );
+            self.next.extend(self.single[..n].iter().map(|o| CmfLobe {
+                weights: l.weights.map(|w| w * o.weight),
+                mean: o.mean,
+                var: o.var,
+            }));
         }
         if let Some(n) = self.mc {
             self.resample(n, rng);

@@ -6,8 +6,8 @@ use super::estimator::Estimator;
 use super::integrator::trace;
 use super::scene::Scene;
 use crate::colour::xyz_to_linear_srgb;
-use gilo_core::{GiloError, Result};
 use gilo_core::synthetic::Rng;
+use gilo_core::{GiloError, Result};
 use gilo_image::Image;
 use rayon::prelude::*;
 use std::ops::Range;
@@ -81,7 +81,9 @@ impl Film {
         self.sum
             .iter()
             .zip(&self.sum_sq)
-            .map(|(s, q)| std::array::from_fn(|c| ((q[c] / n - (s[c] / n).powi(2)).max(0.0) / (n - 1.0).max(1.0)).sqrt()))
+            .map(|(s, q)| {
+                std::array::from_fn(|c| ((q[c] / n - (s[c] / n).powi(2)).max(0.0) / (n - 1.0).max(1.0)).sqrt())
+            })
             .collect()
     }
 
@@ -125,7 +127,8 @@ pub fn render(
                         let mut wavelengths = sample_rng(settings.seed, pixel as u64, k, 1);
                         let jitter = (geometry.uniform(0.0, 1.0), geometry.uniform(0.0, 1.0));
                         let at = (x as f64 + jitter.0, y as f64 + jitter.1);
-                        let v = trace(scene, spectrum.as_mut(), &mut geometry, &mut wavelengths, at, settings.max_depth)?;
+                        let v =
+                            trace(scene, spectrum.as_mut(), &mut geometry, &mut wavelengths, at, settings.max_depth)?;
                         if v.iter().any(|c| !c.is_finite()) {
                             return Err(GiloError::NonFinite(format!("pixel ({x}, {y}) sample {k}: XYZ {v:?}")));
                         }

@@ -74,7 +74,12 @@ impl Scene {
         if k == self.lights.len() {
             let d = uniform_sphere(u[0], u[1]);
             let emission = self.environment.as_ref().expect("k counts the environment");
-            return Some(LightSample { emission, dir: DVec3::from(d), distance: f64::INFINITY, pdf: self.environment_pdf() });
+            return Some(LightSample {
+                emission,
+                dir: DVec3::from(d),
+                distance: f64::INFINITY,
+                pdf: self.environment_pdf(),
+            });
         }
         let light = &self.lights[k];
         let pick = u[0] * light.area();
@@ -85,7 +90,12 @@ impl Scene {
         let d = y - x;
         let distance = d.length();
         let pdf = self.area_light_pdf(k, x, y, self.normals[t as usize]);
-        (pdf > 0.0 && distance > 0.0).then(|| LightSample { emission: &light.emission, dir: d / distance, distance, pdf })
+        (pdf > 0.0 && distance > 0.0).then(|| LightSample {
+            emission: &light.emission,
+            dir: d / distance,
+            distance,
+            pdf,
+        })
     }
 
     /// True when nothing blocks `x + t·dir` for `t < distance` (minus the offsets).
@@ -159,7 +169,11 @@ pub fn trace<'a>(
                     }
                     beta /= material.survival;
                 }
-                let d = DVec3::from(cosine_hemisphere(n.to_array(), geometry.uniform(0.0, 1.0), geometry.uniform(0.0, 1.0)));
+                let d = DVec3::from(cosine_hemisphere(
+                    n.to_array(),
+                    geometry.uniform(0.0, 1.0),
+                    geometry.uniform(0.0, 1.0),
+                ));
                 let cos = n.dot(d);
                 if cos <= 0.0 {
                     break;

@@ -15,6 +15,21 @@ use gilo_core::{Mixture, Result};
 /// The reference grid step, nm (the "at most 5 nm").
 pub const REFERENCE_STEP_NM: f64 = 5.0;
 
+/// The reference grid's range, nm: wider than the CMFs and the measured data, because the
+/// closed forms and HWSS integrate the fitted mixtures over all wavelengths, and a fitted
+/// excitation lobe can reach far into the UV (HERPIORA's at 276 nm, σ 81 nm). On 300–830 nm
+/// the reference lost 0.25% of HERPIORA's colour under D65; on this range it agrees with the
+/// closed form to 1e-6 (z̄, whose narrowest lobes have σ ≈ 2 nm, to 3e-5).
+pub const REFERENCE_RANGE: [f64; 2] = [100.0, 900.0];
+
+/// The reference grid: [`REFERENCE_RANGE`] every [`REFERENCE_STEP_NM`].
+pub fn reference_grid() -> Grid {
+    Grid {
+        lambda: crate::table::grid(REFERENCE_RANGE[0], REFERENCE_RANGE[1], REFERENCE_STEP_NM),
+        step: REFERENCE_STEP_NM,
+    }
+}
+
 /// The visible range over which Russian roulette measures a material's albedo, nm.
 const ALBEDO_RANGE: [f64; 2] = [400.0, 700.0];
 
@@ -149,9 +164,9 @@ impl Observer {
         }
         let mut lobes = Vec::new();
         cmf_lobes_from_mixture(&mixture, &mut lobes)?;
-        let grid = Grid::new(REFERENCE_STEP_NM);
-        let dense = [0, 1, 2]
-            .map(|c| grid.sample_mixture(&mixture, c).map(|v| v.into_iter().map(|x| x * grid.step).collect()));
+        let grid = reference_grid();
+        let dense =
+            [0, 1, 2].map(|c| grid.sample_mixture(&mixture, c).map(|v| v.into_iter().map(|x| x * grid.step).collect()));
         let [x, y, z] = dense;
         Ok(Self { mixture, lobes, grid, dense: [x?, y?, z?] })
     }

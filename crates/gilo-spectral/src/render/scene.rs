@@ -183,7 +183,8 @@ impl Scene {
         let file: SceneFile = serde_json::from_slice(&bytes)
             .map_err(|e| GiloError::Format(format!("invalid scene: {e}")).in_file(path))?;
         let base = path.parent().unwrap_or(Path::new("."));
-        Self::build(&file, base).map_err(|e| e.in_file(path))
+        // An error about a file the scene names (a mesh, an operator) names the scene file too.
+        Self::build(&file, base).map_err(|e| GiloError::InFile { path: path.into(), source: Box::new(e) })
     }
 
     /// Builds a parsed scene file; relative paths resolve against `base`.
@@ -318,7 +319,7 @@ fn material_operator(spec: &MaterialSpec, base: &Path) -> Result<(HybridOperator
                 Some(m) => {
                     let path = base.join(m);
                     let measured = MeasuredOperator::new(&Bispectral::read(&path)?);
-                    let grid = crate::dense::Grid::new(super::material::REFERENCE_STEP_NM);
+                    let grid = super::material::reference_grid();
                     Some(DenseOperator::from_parts(grid, |l| measured.reflectance(l), |o, i| measured.density(o, i)))
                 }
                 None => None,

@@ -133,7 +133,8 @@ impl ShapeSpec {
         let path = base.join(self.mesh.as_ref().expect("counted above"));
         let mut mesh = Mesh::read(&path)?;
         let scale = self.scale.unwrap_or(1.0);
-        let (angle, t) = (self.rotate_y_deg.unwrap_or(0.0).to_radians(), Vec3::from(self.translate.unwrap_or([0.0; 3])));
+        let (angle, t) =
+            (self.rotate_y_deg.unwrap_or(0.0).to_radians(), Vec3::from(self.translate.unwrap_or([0.0; 3])));
         finite(&[scale, angle, t.x, t.y, t.z], "mesh transform")?;
         if scale <= 0.0 {
             return Err(GiloError::InvalidArgument(format!("mesh scale {scale} must be > 0")));
