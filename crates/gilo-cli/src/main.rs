@@ -18,6 +18,8 @@ mod reference;
 mod render;
 mod scene;
 mod spectral;
+mod spectral_compare;
+mod spectral_render;
 
 use clap::{Parser, Subcommand};
 use gilo_core::GiloError;

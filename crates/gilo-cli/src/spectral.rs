@@ -1,5 +1,6 @@
-//! `gilo spectral fit-spectrum|fit-material|colour|bias-table`: spectra and fluorescent
-//! materials as Gaussian mixtures, and their closed-form colours.
+//! `gilo spectral fit-spectrum|fit-material|colour|bias-table|spectra-table|render|compare|demo`: spectra and
+//! fluorescent materials as Gaussian mixtures, their closed-form colours, and rendering
+//! ([`crate::spectral_render`], [`crate::spectral_compare`]).
 
 use clap::{Args, Subcommand};
 use gilo_core::hybrid::HybridOperator;
@@ -38,6 +39,14 @@ pub enum SpectralCommand {
     /// Fit error against lobe count: the CIE CMFs beside Wyman et al. 2013, and the embedded
     /// illuminants.
     SpectraTable(SpectraTableArgs),
+    /// Renders a scene file with a spectral path tracer (fluorescent materials, NEE + MIS) and
+    /// one estimator of the spectral integral: XYZ and linear-sRGB EXR and a PNG preview.
+    Render(crate::spectral_render::RenderArgs),
+    /// Renders a scene with every estimator under the same time budget against the dense
+    /// reference: ΔE00 and relative MSE, error against time, time against depth (report.html).
+    Compare(crate::spectral_compare::CompareArgs),
+    /// Compares the estimators on both shipped scenes (direct light, GI at depth 4): report.html.
+    Demo(crate::spectral_compare::DemoArgs),
 }
 
 /// `gilo spectral spectra-table` arguments.
@@ -132,6 +141,9 @@ pub fn run(cmd: SpectralCommand) -> Result<(), GiloError> {
         SpectralCommand::Colour(a) => colour(a),
         SpectralCommand::BiasTable(a) => bias_table(a),
         SpectralCommand::SpectraTable(a) => spectra_table(a),
+        SpectralCommand::Render(a) => crate::spectral_render::run(a),
+        SpectralCommand::Compare(a) => crate::spectral_compare::run(a),
+        SpectralCommand::Demo(a) => crate::spectral_compare::demo(a),
     }
 }
 

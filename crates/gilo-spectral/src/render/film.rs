@@ -1,6 +1,6 @@
 //! Rendering an image: rayon over 8×8 tiles, every pixel sample seeded from
 //! `(seed, pixel, sample)` alone and tiles gathered in order, so the bits do not depend on the
-//! thread count; the film keeps per-pixel sums of XYZ and of its squares.
+//! thread count; the film keeps per-pixel sums of XYZ and of the squares of linear sRGB.
 
 use super::estimator::Estimator;
 use super::integrator::trace;
@@ -37,7 +37,7 @@ pub struct Film {
     pub spp: u32,
     /// `Σ XYZ` per pixel, row-major.
     pub sum: Vec<[f64; 3]>,
-    /// `Σ XYZ²` per pixel.
+    /// `Σ (linear sRGB)²` per pixel, for the variance of the mean sRGB.
     pub sum_sq: Vec<[f64; 3]>,
 }
 
@@ -75,14 +75,15 @@ impl Film {
         self.sum.iter().map(|s| s.map(|v| v / n)).collect()
     }
 
-    /// The per-pixel standard error of the mean XYZ.
-    pub fn standard_error(&self) -> Vec<[f64; 3]> {
+    /// The per-pixel standard error of the mean linear sRGB.
+    pub fn srgb_standard_error(&self) -> Vec<[f64; 3]> {
         let n = self.spp.max(1) as f64;
         self.sum
             .iter()
             .zip(&self.sum_sq)
             .map(|(s, q)| {
-                std::array::from_fn(|c| ((q[c] / n - (s[c] / n).powi(2)).max(0.0) / (n - 1.0).max(1.0)).sqrt())
+                let mean = xyz_to_linear_srgb(s.map(|v| v / n));
+                std::array::from_fn(|c| ((q[c] / n - mean[c].powi(2)).max(0.0) / (n - 1.0).max(1.0)).sqrt())
             })
             .collect()
     }
@@ -132,9 +133,10 @@ pub fn render(
                         if v.iter().any(|c| !c.is_finite()) {
                             return Err(GiloError::NonFinite(format!("pixel ({x}, {y}) sample {k}: XYZ {v:?}")));
                         }
+                        let rgb = xyz_to_linear_srgb(v);
                         for c in 0..3 {
                             s[c] += v[c];
-                            q[c] += v[c] * v[c];
+                            q[c] += rgb[c] * rgb[c];
                         }
                     }
                     out.push((pixel, [s, q]));

@@ -52,6 +52,8 @@ pub fn eval_lobes(lobes: &[Lobe1], lambda: f64) -> f64 {
 pub struct Material {
     /// The name in the scene file.
     pub name: String,
+    /// Its index in the scene's materials.
+    pub index: u32,
     /// The operator.
     pub operator: HybridOperator,
     /// The same as fixed-size lobes, for the closed forms and HWSS.
@@ -63,12 +65,12 @@ pub struct Material {
 }
 
 impl Material {
-    /// A material from a 1-channel operator, on `grid`.
-    pub fn new(name: &str, operator: HybridOperator, grid: &Grid) -> Result<Self> {
+    /// Material `index` from a 1-channel operator, on `grid`.
+    pub fn new(name: &str, index: u32, operator: HybridOperator, grid: &Grid) -> Result<Self> {
         let small = SmallHybrid::from_operator(&operator)?;
         let dense = DenseOperator::from_hybrid(grid.clone(), &operator)?;
         let survival = albedo(&dense).clamp(SURVIVAL_RANGE[0], SURVIVAL_RANGE[1]);
-        Ok(Self { name: name.into(), operator, small, dense, survival })
+        Ok(Self { name: name.into(), index, operator, small, dense, survival })
     }
 
     /// True when the material re-radiates (has an off-diagonal part).

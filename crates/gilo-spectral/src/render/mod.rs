@@ -7,8 +7,11 @@
 //! - [`estimator`]: the spectral estimators — [`hwss`] (the baseline), [`closed_form`] (BWD,
 //!   FWD, and both with stochastic summation), [`reference`] (dense, no wavelength noise).
 //! - [`wavelengths`]: pbrt-v4's visible-wavelength sampling.
+//! - [`shipped`]: the two scenes of the demo, embedded.
+//! - [`compare`]: equal-time colour error against the reference, and time against depth.
 
 pub mod closed_form;
+pub mod compare;
 pub mod estimator;
 pub mod film;
 pub mod hwss;
@@ -17,6 +20,7 @@ pub mod material;
 pub mod reference;
 pub mod scene;
 pub mod shapes;
+pub mod shipped;
 pub mod spectrum;
 pub mod upsample;
 pub mod wavelengths;

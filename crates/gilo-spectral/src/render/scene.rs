@@ -194,8 +194,9 @@ impl Scene {
         let (mut materials, mut measured, mut index) = (Vec::new(), Vec::new(), BTreeMap::new());
         for (name, spec) in &file.materials {
             let (operator, dense) = material_operator(spec, base).map_err(|e| named("material", name, e))?;
-            index.insert(name.clone(), materials.len() as u32);
-            materials.push(Material::new(name, operator, &grid).map_err(|e| named("material", name, e))?);
+            let i = materials.len() as u32;
+            index.insert(name.clone(), i);
+            materials.push(Material::new(name, i, operator, &grid).map_err(|e| named("material", name, e))?);
             measured.push(dense);
         }
         let mut mesh = Mesh::default();
