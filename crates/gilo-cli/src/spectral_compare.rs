@@ -65,13 +65,16 @@ fn write_delta_e(de: &[f64], (w, h): (u32, u32), hi: f64, path: &Path) -> Result
     Image::from_data(w, h, 1, de.iter().map(|v| *v as f32).collect())?.write_png_range(path, 0.0, hi as f32)
 }
 
-/// Time against depth for each estimator: `(estimator, [(depth, seconds)], stopped_at)`.
+/// One estimator's time against depth: `(estimator, [(depth, seconds)], why it stopped)`.
+type DepthSeries = (Estimator, Vec<(usize, f64)>, Option<String>);
+
+/// Time against depth for each estimator.
 fn depth_sweep(
     scene: &Scene,
     estimators: &[Estimator],
     o: &CompareOptions,
     seed: u64,
-) -> Result<Vec<(Estimator, Vec<(usize, f64)>, Option<String>)>, GiloError> {
+) -> Result<Vec<DepthSeries>, GiloError> {
     let mut out = Vec::new();
     if o.depths.trim().is_empty() {
         return Ok(out);
@@ -314,7 +317,7 @@ pub struct DemoArgs {
     #[arg(long, default_value_t = 15.0)]
     time: f64,
     /// Samples per pixel of each reference.
-    #[arg(long, default_value_t = 512)]
+    #[arg(long, default_value_t = 4096)]
     reference_spp: u32,
     /// Seed of every random choice.
     #[arg(long, default_value_t = 1)]

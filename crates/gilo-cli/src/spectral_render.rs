@@ -11,9 +11,38 @@ use serde_json::json;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-/// The estimator `gilo spectral render` uses by default: the faster exact closed form (FWD
-/// through the transposes, measured against FWD by composition in the README).
-pub const DEFAULT_ESTIMATOR: &str = "fwd";
+/// `--estimator`: the spectral estimators of `gilo_spectral::render::estimator`, typed.
+#[derive(clap::ValueEnum, Clone, Copy, PartialEq, Eq, Debug)]
+pub enum EstimatorArg {
+    /// Hero-wavelength spectral sampling with fluorescence (the baseline).
+    Hwss,
+    /// Closed form, the operators applied from the light at each connection.
+    Bwd,
+    /// Closed form, the camera's x̄ȳz̄ importance pushed through each transpose.
+    Fwd,
+    /// Closed form, the 2-d operators composed into the path throughput.
+    FwdCompose,
+    /// FWD with stochastic summation (4 lobes per channel after each operator).
+    FwdMc,
+    /// BWD with stochastic summation (4 lobes after each operator).
+    BwdMc,
+    /// Dense 5 nm spectra: no wavelength noise.
+    Reference,
+}
+
+impl From<EstimatorArg> for Estimator {
+    fn from(e: EstimatorArg) -> Self {
+        match e {
+            EstimatorArg::Hwss => Estimator::Hwss,
+            EstimatorArg::Bwd => Estimator::Bwd,
+            EstimatorArg::Fwd => Estimator::Fwd,
+            EstimatorArg::FwdCompose => Estimator::FwdCompose,
+            EstimatorArg::FwdMc => Estimator::FwdMc,
+            EstimatorArg::BwdMc => Estimator::BwdMc,
+            EstimatorArg::Reference => Estimator::Reference,
+        }
+    }
+}
 
 /// Options shared by the render commands: the scene and what overrides its defaults.
 #[derive(Args, Clone)]
@@ -51,9 +80,9 @@ impl SceneOptions {
 pub struct RenderArgs {
     #[command(flatten)]
     scene: SceneOptions,
-    /// hwss, bwd, fwd, fwd-compose, fwd-mc, bwd-mc or reference.
-    #[arg(long, default_value = DEFAULT_ESTIMATOR)]
-    estimator: String,
+    /// The spectral estimator (the default: the faster exact closed form on the shipped scenes).
+    #[arg(long, value_enum, default_value_t = EstimatorArg::Bwd)]
+    estimator: EstimatorArg,
     /// Samples per pixel (default: the scene's).
     #[arg(long)]
     spp: Option<u32>,
@@ -89,7 +118,7 @@ pub fn write_film(film: &Film, dir: &Path, stem: &str) -> Result<(), GiloError> 
 
 /// Runs `gilo spectral render`.
 pub fn run(a: RenderArgs) -> Result<(), GiloError> {
-    let estimator: Estimator = a.estimator.parse()?;
+    let estimator = Estimator::from(a.estimator);
     let (scene, max_depth) = a.scene.load()?;
     let spp = a.spp.unwrap_or(scene.spp);
     if spp == 0 {

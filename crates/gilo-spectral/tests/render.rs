@@ -145,9 +145,12 @@ fn edited(name: &str, edit: impl Fn(&mut serde_json::Value)) -> PathBuf {
     path
 }
 
+/// An edit of the scene's JSON.
+type Edit = Box<dyn Fn(&mut serde_json::Value)>;
+
 #[test]
 fn bad_scene_files_are_refused_naming_the_file() {
-    let cases: Vec<(&str, Box<dyn Fn(&mut serde_json::Value)>, &str)> = vec![
+    let cases: Vec<(&str, Edit, &str)> = vec![
         ("mesh", Box::new(|v| v["objects"][0]["shape"] = serde_json::json!({"mesh": "missing.obj"})), "missing.obj"),
         ("material", Box::new(|v| v["objects"][1]["material"] = "chalk".into()), "chalk"),
         (

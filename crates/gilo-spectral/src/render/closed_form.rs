@@ -3,24 +3,24 @@
 //!
 //! - [`Bwd`] keeps the path's operators and, at each light connection, applies them to the
 //!   emission from the light towards the camera, `u = K₁(K₂(⋯ K_k g))`, then `XYZ = ⟨x̄ȳz̄, u⟩`.
-//! - [`Fwd`] carries the camera's importance `W = (x̄, ȳ, z̄)`, one Gaussian per lobe with three
-//!   weights, through each transpose, `W ← K_kᵀ W` (since `⟨w, K g⟩ = ⟨Kᵀ w, g⟩`), so that a
-//!   connection is one inner product `⟨W, g⟩`. It stays 1-d.
+//! - [`Fwd`] carries the camera's importance `W_c = c̄` (c = x, y, z: each CMF's own lobes)
+//!   through each transpose, `W_c ← K_kᵀ W_c` (since `⟨w, K g⟩ = ⟨Kᵀ w, g⟩`), so that a
+//!   connection is three inner products `⟨W_c, g⟩`. It stays 1-d.
 //! - [`FwdCompose`] composes the 2-d operators into the path throughput `T = K₁ ∘ ⋯ ∘ K_k`
 //!   (the paper's FWD) and applies `T` to each emission.
 //!
 //! With `Some(n)` lobes, [`Bwd`] and [`Fwd`] use stochastic summation (the paper's Eq. 20): after
-//! each operator, `n` lobes drawn with replacement with `p(k) ∝ Σ_c |U_k,c|` and weights
-//! `U_k / (n p(k))`, an unbiased estimate of the exact result. [`Bwd`] draws them in one
-//! weighted-reservoir pass ([`sample_hybrid_apply_into`]); [`Fwd`]'s importance has three
-//! weights per lobe, which that 1-channel pass does not take, so it draws from the `n · |K|`
-//! exact lobes (at most a few dozen) through their cumulative masses.
+//! each operator, `n` lobes drawn with replacement with `p(k) ∝ |U_k|` and weights
+//! `U_k / (n p(k))`, an unbiased estimate of the exact result, in one weighted-reservoir pass
+//! ([`sample_hybrid_apply_into`]). [`Fwd`] draws `n` per colour channel: drawing `n` from the
+//! three channels' lobes together leaves most paths with one or two channels only, and its
+//! mean ΔE₀₀ on the direct scene (32×32, 2 s each) was 2.1 against BWD-MC's 0.36.
 
 use super::estimator::{MAX_EXACT_LOBES, PathSpectrum, too_many_lobes};
 use super::material::{Emission, Material, Observer};
 use gilo_core::Result;
 use gilo_core::small::{
-    CmfLobe, Lobe1, SmallHybrid, hybrid_apply_into, hybrid_apply_transpose_into, hybrid_compose_into, inner3,
+    Lobe1, SmallHybrid, hybrid_apply_into, hybrid_apply_transpose_into, hybrid_compose_into, inner, inner3,
     sample_hybrid_apply_into,
 };
 use gilo_core::synthetic::Rng;
@@ -83,78 +83,53 @@ impl<'a> PathSpectrum<'a> for Bwd<'a> {
     }
 }
 
-/// Forward: the 3-weight importance pushed through each transpose.
+/// Forward: the importance of each colour channel pushed through each transpose.
 pub struct Fwd<'a> {
     observer: &'a Observer,
     mc: Option<usize>,
-    importance: Vec<CmfLobe>,
-    next: Vec<CmfLobe>,
-    single: Vec<Lobe1>,
-    cumulative: Vec<f64>,
+    importance: [Vec<Lobe1>; 3],
+    next: Vec<Lobe1>,
 }
 
 impl<'a> Fwd<'a> {
-    /// Exact (`mc = None`) or with `mc = Some(n)` lobes after each operator.
+    /// Exact (`mc = None`) or with `mc = Some(n)` lobes per channel after each operator.
     pub fn new(observer: &'a Observer, mc: Option<usize>) -> Self {
-        Self { observer, mc, importance: Vec::new(), next: Vec::new(), single: Vec::new(), cumulative: Vec::new() }
-    }
-
-    /// Replaces `next` by `n` lobes drawn from it (module docs, Eq. 20).
-    fn resample(&mut self, n: usize, rng: &mut Rng) {
-        self.cumulative.clear();
-        let mut total = 0.0;
-        for l in &self.next {
-            total += l.weights.iter().map(|w| w.abs()).sum::<f64>();
-            self.cumulative.push(total);
-        }
-        if !(total > 0.0) {
-            self.next.clear();
-            return;
-        }
-        self.importance.clear();
-        for _ in 0..n {
-            let u = rng.uniform(0.0, total);
-            let k = self.cumulative.partition_point(|&c| c <= u).min(self.next.len() - 1);
-            let l = self.next[k];
-            let a = l.weights.iter().map(|w| w.abs()).sum::<f64>();
-            let scale = total / (n as f64 * a);
-            self.importance.push(CmfLobe { weights: l.weights.map(|w| w * scale), ..l });
-        }
-        std::mem::swap(&mut self.importance, &mut self.next);
+        Self { observer, mc, importance: Default::default(), next: Vec::new() }
     }
 }
 
 impl<'a> PathSpectrum<'a> for Fwd<'a> {
     fn begin(&mut self, _: &mut Rng) {
-        self.importance.clear();
-        self.importance.extend_from_slice(&self.observer.lobes);
+        for (c, w) in self.importance.iter_mut().enumerate() {
+            w.clear();
+            w.extend(self.observer.lobes.iter().filter(|l| l.weights[c] != 0.0).map(|l| Lobe1 {
+                weight: l.weights[c],
+                mean: l.mean,
+                var: l.var,
+            }));
+        }
     }
 
     fn push(&mut self, m: &'a Material, rng: &mut Rng) -> Result<bool> {
-        let per = m.small.output_len(1);
-        if self.mc.is_none() && self.importance.len().saturating_mul(per) > MAX_EXACT_LOBES {
-            return Err(too_many_lobes(self.importance.len().saturating_mul(per)));
+        for w in &mut self.importance {
+            let n = match self.mc {
+                Some(n) => {
+                    room(&mut self.next, n)?;
+                    sample_hybrid_apply_into(&m.transposed, w, n, rng, &mut self.next)?
+                }
+                None => {
+                    room(&mut self.next, m.small.output_len(w.len()))?;
+                    hybrid_apply_transpose_into(&m.small, w, &mut self.next)?
+                }
+            };
+            w.clear();
+            w.extend_from_slice(&self.next[..n]);
         }
-        room(&mut self.single, per)?;
-        self.next.clear();
-        for l in &self.importance {
-            let gaussian = [Lobe1 { weight: 1.0, mean: l.mean, var: l.var }];
-            let n = hybrid_apply_transpose_into(&m.small, &gaussian, &mut self.single)?;
-            self.next.extend(self.single[..n].iter().map(|o| CmfLobe {
-                weights: l.weights.map(|w| w * o.weight),
-                mean: o.mean,
-                var: o.var,
-            }));
-        }
-        if let Some(n) = self.mc {
-            self.resample(n, rng);
-        }
-        std::mem::swap(&mut self.importance, &mut self.next);
-        Ok(!self.importance.is_empty())
+        Ok(self.importance.iter().any(|w| !w.is_empty()))
     }
 
     fn connect(&mut self, e: &Emission, _: &mut Rng) -> Result<[f64; 3]> {
-        Ok(inner3(&self.importance, &e.lobes))
+        Ok(self.importance.each_ref().map(|w| inner(w, &e.lobes)))
     }
 }
 

@@ -82,7 +82,7 @@ impl<'a> PathSpectrum<'a> for Hwss<'a> {
         let r_mean = r[..live].iter().map(|v| v.abs()).sum::<f64>() / live as f64;
         m.excitation_at(self.lambda[0], &mut self.conditional);
         let a: f64 = self.conditional.iter().map(|l| l.weight.abs()).sum();
-        if !(r_mean + a > 0.0) {
+        if !(r_mean + a > 0.0 && (r_mean + a).is_finite()) {
             return Ok(false);
         }
         let p = r_mean / (r_mean + a);

@@ -58,6 +58,8 @@ pub struct Material {
     pub operator: HybridOperator,
     /// The same as fixed-size lobes, for the closed forms and HWSS.
     pub small: SmallHybrid,
+    /// Its transpose `Kᵀ(λo, λi) = K(λi, λo)`, for stochastic summation on the camera side.
+    pub transposed: SmallHybrid,
     /// The same on the reference grid.
     pub dense: DenseOperator,
     /// Russian roulette's survival probability after this material.
@@ -68,9 +70,10 @@ impl Material {
     /// Material `index` from a 1-channel operator, on `grid`.
     pub fn new(name: &str, index: u32, operator: HybridOperator, grid: &Grid) -> Result<Self> {
         let small = SmallHybrid::from_operator(&operator)?;
+        let transposed = SmallHybrid::from_operator(&operator.transpose())?;
         let dense = DenseOperator::from_hybrid(grid.clone(), &operator)?;
         let survival = albedo(&dense).clamp(SURVIVAL_RANGE[0], SURVIVAL_RANGE[1]);
-        Ok(Self { name: name.into(), index, operator, small, dense, survival })
+        Ok(Self { name: name.into(), index, operator, small, transposed, dense, survival })
     }
 
     /// True when the material re-radiates (has an off-diagonal part).

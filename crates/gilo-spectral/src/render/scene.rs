@@ -256,7 +256,7 @@ impl Scene {
                 AreaLight { triangles, cumulative, emission }
             })
             .collect::<Vec<_>>();
-        if let Some(k) = lights.iter().position(|l| !(l.area() > 0.0)) {
+        if let Some(k) = lights.iter().position(|l| !(l.area() > 0.0 && l.area().is_finite())) {
             return Err(GiloError::InvalidArgument(format!("light {k} has no area")));
         }
         let (lo, hi) = mesh.bounds();

@@ -70,7 +70,7 @@ pub fn quad_mesh(q: &Quad) -> Result<Mesh> {
     finite(&[q.corner, q.u, q.v].concat(), "quad")?;
     let (c, u, v) = (Vec3::from(q.corner), Vec3::from(q.u), Vec3::from(q.v));
     let n = u.cross(v);
-    if !(n.length() > 0.0) {
+    if !(n.length() > 0.0 && n.length().is_finite()) {
         return Err(GiloError::InvalidArgument(format!("quad edges {:?} and {:?} are parallel", q.u, q.v)));
     }
     let n = n.normalize().to_array();

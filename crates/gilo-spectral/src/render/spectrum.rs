@@ -90,7 +90,7 @@ fn relative_luminance(t: &Table) -> f64 {
 fn fitted_table(t: &Table, lobes: usize) -> Result<Mixture> {
     t.check_non_negative()?;
     let luminance = relative_luminance(t);
-    if !(luminance > 0.0) {
+    if !(luminance > 0.0 && luminance.is_finite()) {
         return Err(GiloError::InvalidArgument("the spectrum has no visible energy".into()));
     }
     let fit = fit_spectrum(t, 0, CurveBudget::Lobes(lobes))?;
