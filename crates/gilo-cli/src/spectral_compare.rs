@@ -18,7 +18,7 @@ use serde_json::{Value, json};
 use std::path::{Path, PathBuf};
 
 /// The estimators compared by default, in report order.
-pub const COMPARED: &str = "hwss,bwd,fwd,fwd-compose,fwd-mc,bwd-mc";
+pub const COMPARED: &str = "hwss,bwd,fwd,fwd-transpose,fwd-mc,bwd-mc";
 
 /// What one comparison does (shared by `compare` and `demo`).
 #[derive(Args, Clone)]
@@ -343,7 +343,7 @@ pub fn demo(a: DemoArgs) -> Result<(), GiloError> {
             estimators: COMPARED.into(),
             reference_spp: a.reference_spp,
             depths: depths.into(),
-            depth_spp: 1,
+            depth_spp: 4,
             depth_cap: 20.0,
         };
         page.heading(&format!("{name}: {}", path.display()));

@@ -18,11 +18,11 @@ pub enum EstimatorArg {
     Hwss,
     /// Closed form, the operators applied from the light at each connection.
     Bwd,
-    /// Closed form, the camera's x̄ȳz̄ importance pushed through each transpose.
+    /// Closed form, the 2-d operators composed into the path throughput (the paper's FWD).
     Fwd,
-    /// Closed form, the 2-d operators composed into the path throughput.
-    FwdCompose,
-    /// FWD with stochastic summation (4 lobes per channel after each operator).
+    /// Closed form, the camera's x̄ȳz̄ importance pushed through each transpose.
+    FwdTranspose,
+    /// fwd-transpose with stochastic summation (4 lobes per channel after each operator).
     FwdMc,
     /// BWD with stochastic summation (4 lobes after each operator).
     BwdMc,
@@ -36,7 +36,7 @@ impl From<EstimatorArg> for Estimator {
             EstimatorArg::Hwss => Estimator::Hwss,
             EstimatorArg::Bwd => Estimator::Bwd,
             EstimatorArg::Fwd => Estimator::Fwd,
-            EstimatorArg::FwdCompose => Estimator::FwdCompose,
+            EstimatorArg::FwdTranspose => Estimator::FwdTranspose,
             EstimatorArg::FwdMc => Estimator::FwdMc,
             EstimatorArg::BwdMc => Estimator::BwdMc,
             EstimatorArg::Reference => Estimator::Reference,
@@ -81,7 +81,7 @@ pub struct RenderArgs {
     #[command(flatten)]
     scene: SceneOptions,
     /// The spectral estimator (the default: the faster exact closed form on the shipped scenes).
-    #[arg(long, value_enum, default_value_t = EstimatorArg::Bwd)]
+    #[arg(long, value_enum, default_value_t = EstimatorArg::Fwd)]
     estimator: EstimatorArg,
     /// Samples per pixel (default: the scene's).
     #[arg(long)]

@@ -95,3 +95,85 @@ fn bad_spectral_input_exits_2_naming_the_file_and_writes_nothing() {
     ];
     assert_rejected(&cases, Path::new(&out), &d);
 }
+
+/// The tiny test scene of gilo-spectral (4×3 pixels, depth 2, two fluorescent materials).
+const TINY: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../gilo-spectral/tests/tiny_scene.json");
+
+#[test]
+fn render_and_compare_write_their_files() {
+    let d = dir("spectral-render");
+    let out = d.join("render");
+    let summary = json(&gilo(&[
+        "spectral",
+        "render",
+        TINY,
+        "--estimator",
+        "hwss",
+        "--spp",
+        "2",
+        "-o",
+        &out.display().to_string(),
+    ]));
+    assert_eq!(summary["spp"], 2);
+    for f in ["xyz.exr", "srgb.exr", "preview.png", "render.json"] {
+        assert!(out.join(f).exists(), "{f}");
+    }
+    let report = d.join("compare");
+    ok(&gilo(&[
+        "spectral",
+        "compare",
+        TINY,
+        "--time",
+        "0.05",
+        "--reference-spp",
+        "8",
+        "--estimators",
+        "hwss,bwd-mc",
+        "--depths",
+        "1,2",
+        "-o",
+        &report.display().to_string(),
+    ]));
+    let record: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(report.join("report.json")).unwrap()).unwrap();
+    assert_eq!(record["estimators"].as_array().unwrap().len(), 2);
+    assert!(record["estimators"][0]["spp"].as_u64().unwrap() >= 1);
+    assert_eq!(record["time_against_depth"][1]["points"].as_array().unwrap().len(), 2);
+    for f in ["report.html", "reference_preview.png", "hwss_de.png", "bwd-mc_preview.png"] {
+        assert!(report.join(f).exists(), "{f}");
+    }
+}
+
+#[test]
+fn bad_scene_files_exit_2_naming_the_file() {
+    let d = dir("spectral-scene");
+    let out = d.join("never");
+    let o = out.display().to_string();
+    let write = |name: &str, text: &str| {
+        let p = d.join(name);
+        std::fs::write(&p, text).unwrap();
+        p.display().to_string()
+    };
+    let scene = |objects: &str, emission: &str| {
+        format!(
+            r#"{{"camera": {{"eye": [0, 1, 2], "target": [0, 0, 0], "width": 2, "height": 2}},
+                "materials": {{"grey": {{"reflectance": {{"gaussians": [[100, 550, 80]]}}}}}},
+                "objects": [{objects}],
+                "lights": [{{"shape": {{"sphere": {{"centre": [0, 2, 0], "radius": 0.2}}}}, "emission": {emission}}}]}}"#
+        )
+    };
+    let quad = r#"{"shape": {"quad": {"corner": [-1, 0, -1], "u": [0, 0, 2], "v": [2, 0, 0]}}, "material": "grey"}"#;
+    let good = r#"{"gaussians": [[1, 450, 10]]}"#;
+    let missing = write("missing.json", &scene(r#"{"shape": {"mesh": "nowhere.obj"}, "material": "grey"}"#, good));
+    let unknown = write("unknown.json", &scene(&quad.replace("grey", "chalk"), good));
+    let negative = write("negative.json", &scene(quad, r#"{"gaussians": [[-1, 450, 10]]}"#));
+    let nan = write("nan.json", &scene(quad, r#"{"gaussians": [[NaN, 450, 10]]}"#));
+    let cases = vec![
+        (vec!["spectral", "render", &missing, "-o", &o], "nowhere.obj"),
+        (vec!["spectral", "render", &unknown, "-o", &o], "chalk"),
+        (vec!["spectral", "render", &negative, "-o", &o], "negative.json"),
+        (vec!["spectral", "render", &nan, "-o", &o], "nan.json"),
+        (vec!["spectral", "compare", &missing, "--time", "1", "-o", &o], "missing.json"),
+    ];
+    assert_rejected(&cases, &out, &d);
+}

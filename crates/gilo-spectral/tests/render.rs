@@ -25,7 +25,7 @@ fn exact_closed_forms_equal_the_dense_reference_on_every_path() {
     let reference = film(&scene, Estimator::Reference, 3, 4);
     let peak = reference.sum.iter().flatten().fold(0.0f64, |m, v| m.max(v.abs()));
     assert!(peak > 0.0);
-    for e in [Estimator::Fwd, Estimator::Bwd, Estimator::FwdCompose] {
+    for e in [Estimator::Fwd, Estimator::Bwd, Estimator::FwdTranspose] {
         let f = film(&scene, e, 3, 4);
         for (a, b) in f.sum.iter().flatten().zip(reference.sum.iter().flatten()) {
             // The 5 nm Riemann sum of smooth Gaussians agrees with the exact integral closely.

@@ -3,16 +3,16 @@
 //!
 //! - [`Bwd`] keeps the path's operators and, at each light connection, applies them to the
 //!   emission from the light towards the camera, `u = K₁(K₂(⋯ K_k g))`, then `XYZ = ⟨x̄ȳz̄, u⟩`.
-//! - [`Fwd`] carries the camera's importance `W_c = c̄` (c = x, y, z: each CMF's own lobes)
+//! - [`FwdTranspose`] carries the camera's importance `W_c = c̄` (c = x, y, z: each CMF's own lobes)
 //!   through each transpose, `W_c ← K_kᵀ W_c` (since `⟨w, K g⟩ = ⟨Kᵀ w, g⟩`), so that a
 //!   connection is three inner products `⟨W_c, g⟩`. It stays 1-d.
 //! - [`FwdCompose`] composes the 2-d operators into the path throughput `T = K₁ ∘ ⋯ ∘ K_k`
 //!   (the paper's FWD) and applies `T` to each emission.
 //!
-//! With `Some(n)` lobes, [`Bwd`] and [`Fwd`] use stochastic summation (the paper's Eq. 20): after
+//! With `Some(n)` lobes, [`Bwd`] and [`FwdTranspose`] use stochastic summation (the paper's Eq. 20): after
 //! each operator, `n` lobes drawn with replacement with `p(k) ∝ |U_k|` and weights
 //! `U_k / (n p(k))`, an unbiased estimate of the exact result, in one weighted-reservoir pass
-//! ([`sample_hybrid_apply_into`]). [`Fwd`] draws `n` per colour channel: drawing `n` from the
+//! ([`sample_hybrid_apply_into`]). [`FwdTranspose`] draws `n` per colour channel: drawing `n` from the
 //! three channels' lobes together leaves most paths with one or two channels only, and its
 //! mean ΔE₀₀ on the direct scene (32×32, 2 s each) was 2.1 against BWD-MC's 0.36.
 
@@ -84,21 +84,21 @@ impl<'a> PathSpectrum<'a> for Bwd<'a> {
 }
 
 /// Forward: the importance of each colour channel pushed through each transpose.
-pub struct Fwd<'a> {
+pub struct FwdTranspose<'a> {
     observer: &'a Observer,
     mc: Option<usize>,
     importance: [Vec<Lobe1>; 3],
     next: Vec<Lobe1>,
 }
 
-impl<'a> Fwd<'a> {
+impl<'a> FwdTranspose<'a> {
     /// Exact (`mc = None`) or with `mc = Some(n)` lobes per channel after each operator.
     pub fn new(observer: &'a Observer, mc: Option<usize>) -> Self {
         Self { observer, mc, importance: Default::default(), next: Vec::new() }
     }
 }
 
-impl<'a> PathSpectrum<'a> for Fwd<'a> {
+impl<'a> PathSpectrum<'a> for FwdTranspose<'a> {
     fn begin(&mut self, _: &mut Rng) {
         for (c, w) in self.importance.iter_mut().enumerate() {
             w.clear();

@@ -8,7 +8,7 @@
 //! the geometric weight. The estimators draw from their own generator, so one seed traces the
 //! same geometric paths under every estimator.
 
-use super::closed_form::{Bwd, Fwd, FwdCompose};
+use super::closed_form::{Bwd, FwdCompose, FwdTranspose};
 use super::hwss::Hwss;
 use super::material::{Emission, Material, Observer};
 use super::reference::Dense;
@@ -39,11 +39,13 @@ pub enum Estimator {
     Hwss,
     /// Backward: operators applied from the light, in closed form.
     Bwd,
-    /// Forward: the 3-channel importance `(x̄, ȳ, z̄)` pushed through each transpose.
+    /// Forward by composing the 2-d operators (the paper's FWD; faster than
+    /// [`Estimator::FwdTranspose`] at depths 1, 3 and 4 on the shipped scenes).
     Fwd,
-    /// Forward by composing the 2-d operators (the paper's FWD).
-    FwdCompose,
-    /// Forward with stochastic summation (N lobes after each operator).
+    /// Forward: the importance of x̄, ȳ and z̄ pushed through each transpose.
+    FwdTranspose,
+    /// Forward (the transposed importance) with stochastic summation, N lobes per channel
+    /// after each operator.
     FwdMc,
     /// Backward with stochastic summation.
     BwdMc,
@@ -57,7 +59,7 @@ impl Estimator {
         Estimator::Hwss,
         Estimator::Bwd,
         Estimator::Fwd,
-        Estimator::FwdCompose,
+        Estimator::FwdTranspose,
         Estimator::FwdMc,
         Estimator::BwdMc,
         Estimator::Reference,
@@ -69,7 +71,7 @@ impl Estimator {
             Estimator::Hwss => "hwss",
             Estimator::Bwd => "bwd",
             Estimator::Fwd => "fwd",
-            Estimator::FwdCompose => "fwd-compose",
+            Estimator::FwdTranspose => "fwd-transpose",
             Estimator::FwdMc => "fwd-mc",
             Estimator::BwdMc => "bwd-mc",
             Estimator::Reference => "reference",
@@ -78,7 +80,7 @@ impl Estimator {
 
     /// True for the estimators whose cost grows exponentially with depth.
     pub fn exact_closed_form(self) -> bool {
-        matches!(self, Estimator::Bwd | Estimator::Fwd | Estimator::FwdCompose)
+        matches!(self, Estimator::Bwd | Estimator::Fwd | Estimator::FwdTranspose)
     }
 
     /// A fresh per-thread state over `observer`.
@@ -87,9 +89,9 @@ impl Estimator {
             Estimator::Hwss => Box::new(Hwss::new(observer)),
             Estimator::Bwd => Box::new(Bwd::new(observer, None)),
             Estimator::BwdMc => Box::new(Bwd::new(observer, Some(MC_LOBES))),
-            Estimator::Fwd => Box::new(Fwd::new(observer, None)),
-            Estimator::FwdMc => Box::new(Fwd::new(observer, Some(MC_LOBES))),
-            Estimator::FwdCompose => Box::new(FwdCompose::new(observer)),
+            Estimator::Fwd => Box::new(FwdCompose::new(observer)),
+            Estimator::FwdTranspose => Box::new(FwdTranspose::new(observer, None)),
+            Estimator::FwdMc => Box::new(FwdTranspose::new(observer, Some(MC_LOBES))),
             Estimator::Reference => Box::new(Dense::new(observer)),
         }
     }
