@@ -11,39 +11,6 @@ use serde_json::json;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-/// `--estimator`: the spectral estimators of `gilo_spectral::render::estimator`, typed.
-#[derive(clap::ValueEnum, Clone, Copy, PartialEq, Eq, Debug)]
-pub enum EstimatorArg {
-    /// Hero-wavelength spectral sampling with fluorescence (the baseline).
-    Hwss,
-    /// Closed form, the operators applied from the light at each connection.
-    Bwd,
-    /// Closed form, the 2-d operators composed into the path throughput (the paper's FWD).
-    Fwd,
-    /// Closed form, the camera's x̄ȳz̄ importance pushed through each transpose.
-    FwdTranspose,
-    /// fwd-transpose with stochastic summation (4 lobes per channel after each operator).
-    FwdMc,
-    /// BWD with stochastic summation (4 lobes after each operator).
-    BwdMc,
-    /// Dense 5 nm spectra: no wavelength noise.
-    Reference,
-}
-
-impl From<EstimatorArg> for Estimator {
-    fn from(e: EstimatorArg) -> Self {
-        match e {
-            EstimatorArg::Hwss => Estimator::Hwss,
-            EstimatorArg::Bwd => Estimator::Bwd,
-            EstimatorArg::Fwd => Estimator::Fwd,
-            EstimatorArg::FwdTranspose => Estimator::FwdTranspose,
-            EstimatorArg::FwdMc => Estimator::FwdMc,
-            EstimatorArg::BwdMc => Estimator::BwdMc,
-            EstimatorArg::Reference => Estimator::Reference,
-        }
-    }
-}
-
 /// Options shared by the render commands: the scene and what overrides its defaults.
 #[derive(Args, Clone)]
 pub struct SceneOptions {
@@ -81,8 +48,8 @@ pub struct RenderArgs {
     #[command(flatten)]
     scene: SceneOptions,
     /// The spectral estimator (the default: the faster exact closed form on the shipped scenes).
-    #[arg(long, value_enum, default_value_t = EstimatorArg::Fwd)]
-    estimator: EstimatorArg,
+    #[arg(long, value_enum, default_value_t = Estimator::Fwd)]
+    estimator: Estimator,
     /// Samples per pixel (default: the scene's).
     #[arg(long)]
     spp: Option<u32>,
@@ -118,7 +85,7 @@ pub fn write_film(film: &Film, dir: &Path, stem: &str) -> Result<(), GiloError> 
 
 /// Runs `gilo spectral render`.
 pub fn run(a: RenderArgs) -> Result<(), GiloError> {
-    let estimator = Estimator::from(a.estimator);
+    let estimator = a.estimator;
     let (scene, max_depth) = a.scene.load()?;
     let spp = a.spp.unwrap_or(scene.spp);
     if spp == 0 {

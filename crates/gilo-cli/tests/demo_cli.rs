@@ -46,8 +46,9 @@ fn demo_page_references_images_and_plots_that_parse() {
     assert!(!html.contains("NaN") && !html.contains("inf"), "non-finite figures on the page");
 
     let images = sources(&html);
-    // Five images per case, three cases per domain, two domains, and the spectral swatches.
-    assert_eq!(images.len(), 5 * 3 * 2 + 1, "{images:?}");
+    // Five images per case, three cases per domain, two domains, the spectral swatches, and the
+    // spectral render (reference, HWSS, FWD).
+    assert_eq!(images.len(), 5 * 3 * 2 + 1 + 3, "{images:?}");
     for src in &images {
         let image = gilo_image::Image::read(&d.join(src)).unwrap_or_else(|e| panic!("{src}: {e}"));
         assert!(image.width > 0 && image.height > 0 && image.data.iter().all(|v| v.is_finite()), "{src}");
@@ -74,6 +75,9 @@ fn demo_page_references_images_and_plots_that_parse() {
         }
     }
     assert_eq!(report["spectral"]["rows"].as_array().unwrap().len(), 3 * 2);
+    let render = report["spectral"]["render"]["estimators"].as_array().unwrap();
+    let de = |i: usize| render[i]["error"]["mean_delta_e"].as_f64().unwrap();
+    assert!(de(1) < de(0), "FWD has less colour error than HWSS at equal spp: {render:?}");
     assert!(report["algebra"]["composed_vs_sequential_max_abs_diff"].as_f64().unwrap() < 1e-10);
     assert!(d.join("k12.safetensors").exists());
 }

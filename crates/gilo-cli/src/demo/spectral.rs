@@ -1,7 +1,9 @@
 //! The spectral section: the embedded fluorescent material (HERPIORA) fitted as a hybrid
 //! operator `K_off + r·δ`, its colour after 1 and 3 bounces under three illuminants against the
 //! dense product of the measured matrix (ΔE00, beside the equal-float piecewise-constant
-//! matrix), and a swatch image of the one-bounce colours.
+//! matrix), and a swatch image of the one-bounce colours; then the shipped direct-light scene
+//! rendered small with HWSS and with the closed-form FWD at equal spp (`gilo spectral demo` is
+//! the full equal-time comparison).
 
 use super::DemoArgs;
 use gilo_core::GiloError;
@@ -14,6 +16,9 @@ use gilo_spectral::dense::{DenseOperator, Grid};
 use gilo_spectral::material_fit::{MaterialFitOptions, fit_material};
 use gilo_spectral::measured::MeasuredOperator;
 use gilo_spectral::reflected::{DenseSetup, Method, closed_form_colour};
+use gilo_spectral::render::compare::Reference;
+use gilo_spectral::render::estimator::Estimator;
+use gilo_spectral::render::film::{RenderSettings, render};
 use gilo_spectral::spectrum_fit::{DEFAULT_CMF_LOBES, fit_cmf};
 use serde_json::{Value, json};
 use std::path::Path;
@@ -45,6 +50,43 @@ fn swatches(colours: &[([f64; 3], [f64; 3])]) -> Result<Image, GiloError> {
         }
     }
     Image::from_data(w as u32, h as u32, 3, data)
+}
+
+/// Side of the demo render, pixels; its spp; the reference's spp.
+const RENDER_SIDE: u32 = 32;
+const RENDER_SPP: u32 = 16;
+const RENDER_REFERENCE_SPP: u32 = 256;
+
+/// The shipped direct-light scene with HWSS and FWD at [`RENDER_SPP`] against the dense
+/// reference: previews and the mean ΔE00 of each.
+fn render_part(out: &Path, page: &mut HtmlPage) -> Result<Value, GiloError> {
+    let scenes = gilo_spectral::render::shipped::write_scenes(&out.join("spectral/scenes"))?;
+    let mut scene = gilo_spectral::render::scene::Scene::read(&scenes.direct)?;
+    scene.size = (RENDER_SIDE, RENDER_SIDE);
+    let settings = |estimator, seed| RenderSettings { estimator, max_depth: scene.max_depth, seed };
+    let reference_film = render(&scene, &settings(Estimator::Reference, 2), 0..RENDER_REFERENCE_SPP, &|| {})?;
+    let reference = Reference::new(&reference_film);
+    let mut rows = Vec::new();
+    let mut images = vec![("reference".to_string(), "spectral/render_reference.png".to_string())];
+    reference_film.srgb_image()?.write(&out.join(&images[0].1))?;
+    for e in [Estimator::Hwss, Estimator::Fwd] {
+        let start = Instant::now();
+        let film = render(&scene, &settings(e, 1), 0..RENDER_SPP, &|| {})?;
+        let seconds = start.elapsed().as_secs_f64();
+        let err = reference.error(&film.mean());
+        let src = format!("spectral/render_{e}.png");
+        film.srgb_image()?.write(&out.join(&src))?;
+        images.push((format!("{e}, {RENDER_SPP} spp: mean ΔE00 {:.2}", err.mean_delta_e), src));
+        rows.push(json!({"estimator": e.name(), "seconds": seconds, "error": err}));
+    }
+    page.paragraph(&format!(
+        "The shipped direct-light scene (a fluorescent bunny under a 450 nm source, after the paper's Fig. 25) at \
+         {RENDER_SIDE}×{RENDER_SIDE}: hero-wavelength sampling against the closed-form FWD at {RENDER_SPP} spp, and \
+         the dense 5 nm reference at {RENDER_REFERENCE_SPP} spp. `gilo spectral demo` compares every estimator at \
+         equal time."
+    ));
+    page.images(&images.iter().map(|(a, b)| (a.as_str(), b.as_str())).collect::<Vec<_>>());
+    Ok(json!({"size": RENDER_SIDE, "spp": RENDER_SPP, "reference_spp": RENDER_REFERENCE_SPP, "estimators": rows}))
 }
 
 /// Fits the material, measures the colours and adds the section.
@@ -117,7 +159,9 @@ pub(super) fn section(_: &DemoArgs, out: &Path, page: &mut HtmlPage) -> Result<V
         ILLUMINANTS.join(", ")
     );
     page.images(&[(caption.as_str(), swatch)]);
+    let render = render_part(out, page)?;
     Ok(json!({
+        "render": render,
         "material": material.name,
         "floats": fit.operator.float_count(),
         "off_rel_l2": fit.off_rel_l2,

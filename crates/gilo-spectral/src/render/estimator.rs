@@ -34,20 +34,20 @@ pub trait PathSpectrum<'a> {
 
 /// Which estimator renders.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
 pub enum Estimator {
     /// Hero-wavelength spectral sampling with fluorescence (the baseline).
     Hwss,
     /// Backward: operators applied from the light, in closed form.
     Bwd,
-    /// Forward by composing the 2-d operators (the paper's FWD; faster than
-    /// [`Estimator::FwdTranspose`] at depths 1, 3 and 4 on the shipped scenes).
+    /// Forward by composing the 2-d operators into the throughput (the paper's FWD; faster
+    /// than fwd-transpose on the shipped scenes).
     Fwd,
-    /// Forward: the importance of x̄, ȳ and z̄ pushed through each transpose.
+    /// Forward: the importance of x̄, ȳ and z̄ pushed through each operator's transpose.
     FwdTranspose,
-    /// Forward (the transposed importance) with stochastic summation, N lobes per channel
-    /// after each operator.
+    /// fwd-transpose with stochastic summation: 4 lobes per colour channel after each operator.
     FwdMc,
-    /// Backward with stochastic summation.
+    /// Backward with stochastic summation: 4 lobes after each operator.
     BwdMc,
     /// Dense spectra on a 5 nm grid: no wavelength noise.
     Reference,
