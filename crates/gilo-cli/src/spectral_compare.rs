@@ -60,6 +60,11 @@ pub fn load_average() -> Option<f64> {
     std::fs::read_to_string("/proc/loadavg").ok()?.split_whitespace().next()?.parse().ok()
 }
 
+/// A load average for the page, or "n/a".
+fn shown(load: Option<f64>) -> String {
+    load.map_or("n/a".into(), |l| format!("{l:.2}"))
+}
+
 /// A ΔE₀₀ image, colour-mapped over `[0, hi]`.
 fn write_delta_e(de: &[f64], (w, h): (u32, u32), hi: f64, path: &Path) -> Result<(), GiloError> {
     Image::from_data(w, h, 1, de.iter().map(|v| *v as f32).collect())?.write_png_range(path, 0.0, hi as f32)
@@ -169,7 +174,12 @@ pub fn compare_scene(
 
     // Images.
     write_film(&ref_film, dir, &format!("{prefix}reference_"))?;
-    let de_hi = runs.iter().map(|r| r.error().p95_delta_e).fold(1e-6, f64::max);
+    // One ΔE scale for all: HWSS's 95th percentile (the baseline), else the largest.
+    let de_hi = runs
+        .iter()
+        .find(|r| r.estimator == Estimator::Hwss)
+        .map_or_else(|| runs.iter().map(|r| r.error().p95_delta_e).fold(1e-6, f64::max), |r| r.error().p95_delta_e)
+        .max(1e-6);
     for r in &runs {
         write_film(&r.film, dir, &format!("{prefix}{}_", r.estimator))?;
         write_delta_e(
@@ -190,7 +200,7 @@ pub fn compare_scene(
             format!("{} spp dense 5 nm, {ref_seconds:.1} s, its own rel MSE ≈ {ref_floor:.2e}", o.reference_spp),
         ),
         ("threads".into(), rayon::current_num_threads().to_string()),
-        ("load average (1 min) before / after".into(), format!("{load_before:?} / {load_after:?}")),
+        ("load average (1 min) before / after".into(), format!("{} / {}", shown(load_before), shown(load_after))),
     ]);
     let rows: Vec<Vec<String>> = runs
         .iter()
