@@ -180,3 +180,85 @@ fn bad_scene_files_are_refused_naming_the_file() {
     let err = Scene::read(&path).err().unwrap().to_string();
     assert!(err.contains("nan.obj") && err.contains("scene.json"), "{err}");
 }
+
+/// A scene file in a temporary folder, from JSON text.
+fn scene_from(name: &str, text: serde_json::Value) -> Scene {
+    let dir = std::env::temp_dir().join(format!("gilo-spectral-analytic-{}-{name}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("scene.json");
+    std::fs::write(&path, serde_json::to_vec(&text).unwrap()).unwrap();
+    Scene::read(&path).unwrap()
+}
+
+/// `[X, Y, Z] = ∫ cmf(λ) r(λ) L(λ) dλ` for Gaussian r and L, by the 1 nm rule.
+fn reflected_xyz(scene: &Scene, r: [f64; 3], l: [f64; 3]) -> [f64; 3] {
+    let g = |x: f64, [w, m, s]: [f64; 3]| w * (-0.5 * ((x - m) / s).powi(2)).exp() / (s * std::f64::consts::TAU.sqrt());
+    let mut xyz = [0.0; 3];
+    for k in 0..=1200 {
+        let x = 100.0 + k as f64;
+        let c = scene.observer.at(x);
+        (0..3).for_each(|i| xyz[i] += c[i] * g(x, r) * g(x, l));
+    }
+    xyz
+}
+
+/// Checks a one-pixel render's mean against `expected` within 4 standard errors (and 1e-9).
+fn check_pixel(scene: &Scene, estimator: Estimator, spp: u32, expected: [f64; 3], what: &str) {
+    let f = film(scene, estimator, 5, spp);
+    let (mean, se) = (f.mean()[0], f.srgb_standard_error()[0]);
+    let (m, e) = (gilo_spectral::colour::xyz_to_linear_srgb(mean), gilo_spectral::colour::xyz_to_linear_srgb(expected));
+    for c in 0..3 {
+        assert!(se[c] > 0.0, "{what}: no noise at all");
+        assert!(
+            (m[c] - e[c]).abs() <= 4.0 * se[c] + 1e-9,
+            "{what} {estimator}: sRGB {m:?} vs analytic {e:?} (se {se:?})"
+        );
+    }
+}
+
+#[test]
+fn a_diffuse_plane_under_a_uniform_environment_reflects_r_times_l() {
+    // An unoccluded plane under radiance L: L_o = r L, from both MIS strategies together.
+    let (r, l) = ([300.0, 580.0, 120.0], [400.0, 520.0, 90.0]);
+    let scene = scene_from(
+        "environment",
+        serde_json::json!({
+            "camera": {"eye": [0, 1, 1], "target": [0, 0, 0], "fov_y_deg": 0.5, "width": 1, "height": 1},
+            "max_depth": 1,
+            "materials": {"m": {"reflectance": {"gaussians": [r]}}},
+            "objects": [{"shape": {"quad": {"corner": [-50, 0, -50], "u": [0, 0, 100], "v": [100, 0, 0]}}, "material": "m"}],
+            "environment": {"gaussians": [l]}
+        }),
+    );
+    let expected = reflected_xyz(&scene, r, l);
+    for e in [Estimator::Fwd, Estimator::Hwss] {
+        check_pixel(&scene, e, 4000, expected, "environment");
+    }
+}
+
+#[test]
+fn a_diffuse_point_under_a_rectangular_light_matches_the_form_factor() {
+    // Radiance from a point under a parallel w × w rectangle at height h, centred above it:
+    // L_o = r L F, with F = 4 F₁(a, a), a = w / 2h, the form factor to a rectangle with one corner
+    // above the point: F₁ = (1/2π)(a/√(1+a²) atan(b/√(1+a²)) + b/√(1+b²) atan(a/√(1+b²))).
+    let (r, l) = ([300.0, 600.0, 100.0], [500.0, 560.0, 60.0]);
+    let (w, h) = (0.5f64, 1.0f64);
+    let scene = scene_from(
+        "rectangle",
+        serde_json::json!({
+            "camera": {"eye": [0, 0.5, 1], "target": [0, 0, 0], "fov_y_deg": 0.2, "width": 1, "height": 1},
+            "max_depth": 1,
+            "materials": {"m": {"reflectance": {"gaussians": [r]}}},
+            "objects": [{"shape": {"quad": {"corner": [-5, 0, -5], "u": [0, 0, 10], "v": [10, 0, 0]}}, "material": "m"}],
+            "lights": [{"shape": {"quad": {"corner": [-w / 2.0, h, -w / 2.0], "u": [w, 0, 0], "v": [0, 0, w]}},
+                        "emission": {"gaussians": [l]}}]
+        }),
+    );
+    let a = w / (2.0 * h);
+    let s = (1.0 + a * a).sqrt();
+    let f = 4.0 * (2.0 * a / s * (a / s).atan()) / std::f64::consts::TAU;
+    let expected = reflected_xyz(&scene, r, l).map(|v| v * f);
+    for e in [Estimator::Bwd, Estimator::BwdMc] {
+        check_pixel(&scene, e, 4000, expected, "rectangle");
+    }
+}
