@@ -138,7 +138,7 @@ pub fn compare_scene(
     let (ref_film, ref_seconds) = render_with_progress(scene, &ref_settings, o.reference_spp, "reference")?;
     let reference = Reference::new(&ref_film);
     let ref_floor = reference.own_rel_mse();
-    let mut runs: Vec<EqualTimeRun> = Vec::new();
+    let (mut runs, mut skipped): (Vec<EqualTimeRun>, Vec<(Estimator, String)>) = (Vec::new(), Vec::new());
     for &e in &estimators {
         let bar = ProgressBar::new_spinner();
         bar.set_message(format!("{e}: equal time {} s", o.time));
@@ -147,9 +147,18 @@ pub fn compare_scene(
                 bar.set_message(format!("{e}: {spp} spp in {s:.1} s"))
             });
         bar.finish_and_clear();
-        let run = run?;
-        tracing::info!(estimator = %e, spp = run.film.spp, seconds = run.seconds(), error = ?run.error(), "equal time");
-        runs.push(run);
+        match run {
+            Ok(run) => {
+                tracing::info!(estimator = %e, spp = run.film.spp, seconds = run.seconds(), error = ?run.error(), "equal time");
+                runs.push(run);
+            }
+            // An exact closed form past its lobe cap is reported, not fatal.
+            Err(err) if e.exact_closed_form() => {
+                tracing::warn!(estimator = %e, "left out: {err}");
+                skipped.push((e, err.to_string()));
+            }
+            Err(err) => return Err(err),
+        }
     }
     // The fitted operators' bias: the reference with the measured matrices, on the same paths.
     let bias = if scene.measured.iter().any(Option::is_some) {
@@ -278,6 +287,9 @@ pub fn compare_scene(
             b.mean_delta_e, b.p95_delta_e, b.raw_rel_mse
         ));
     }
+    for (e, why) in &skipped {
+        page.paragraph(&format!("{e}: left out of the equal-time comparison: {why}."));
+    }
     for (e, _, stopped) in &sweep {
         if let Some(why) = stopped {
             page.paragraph(&format!("{e}: time against depth stopped at {why}."));
@@ -299,6 +311,7 @@ pub fn compare_scene(
             "checkpoints": r.checkpoints,
         })).collect::<Vec<_>>(),
         "fitted_operator_bias": bias,
+        "left_out": skipped.iter().map(|(e, why)| json!({"estimator": e.name(), "why": why})).collect::<Vec<_>>(),
         "time_against_depth": sweep.iter().map(|(e, p, s)| json!({"estimator": e.name(), "points": p, "stopped": s})).collect::<Vec<_>>(),
     }))
 }
