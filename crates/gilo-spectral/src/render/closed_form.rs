@@ -14,7 +14,11 @@
 //! `U_k / (n p(k))`, an unbiased estimate of the exact result, in one weighted-reservoir pass
 //! ([`sample_hybrid_apply_into`]). [`FwdTranspose`] draws `n` per colour channel: drawing `n` from the
 //! three channels' lobes together leaves most paths with one or two channels only, and its
-//! mean ΔE₀₀ on the direct scene (32×32, 2 s each) was 2.1 against BWD-MC's 0.36.
+//! mean ΔE₀₀ on the direct scene (32×32, 2 s each) was 2.1 against BWD-MC's 0.36. A stochastic
+//! *composition* (`T ← n lobes of T ∘ K`, the paper's FWD + MC) was tried and left out: its
+//! connections apply `T` to the emission and integrate all CMF lobes, and on the GI scene
+//! (32×32, 5 s) it reached 241 spp and rel MSE 6.2e-3 against fwd-mc's 317 spp / 5.1e-3 and
+//! bwd-mc's 393 / 3.4e-3.
 
 use super::estimator::{MAX_EXACT_LOBES, PathSpectrum, too_many_lobes};
 use super::material::{Emission, Material, Observer};
@@ -136,7 +140,9 @@ impl<'a> PathSpectrum<'a> for FwdTranspose<'a> {
 /// Forward by composition: the throughput operator `T = K₁ ∘ ⋯ ∘ K_k`.
 pub struct FwdCompose<'a> {
     observer: &'a Observer,
-    throughput: Option<SmallHybrid>,
+    /// False until the first vertex (T is the identity).
+    started: bool,
+    throughput: SmallHybrid,
     next: SmallHybrid,
     spectrum: Vec<Lobe1>,
 }
@@ -144,34 +150,39 @@ pub struct FwdCompose<'a> {
 impl<'a> FwdCompose<'a> {
     /// A state over `observer`.
     pub fn new(observer: &'a Observer) -> Self {
-        Self { observer, throughput: None, next: SmallHybrid::default(), spectrum: Vec::new() }
+        let (throughput, next) = (SmallHybrid::default(), SmallHybrid::default());
+        Self { observer, started: false, throughput, next, spectrum: Vec::new() }
     }
 }
 
 impl<'a> PathSpectrum<'a> for FwdCompose<'a> {
     fn begin(&mut self, _: &mut Rng) {
-        self.throughput = None;
+        self.started = false;
     }
 
     fn push(&mut self, m: &'a Material, _: &mut Rng) -> Result<bool> {
-        let Some(t) = self.throughput.as_mut() else {
-            self.throughput = Some(m.small.clone());
+        if !self.started {
+            self.throughput.off.clone_from(&m.small.off);
+            self.throughput.diag.clone_from(&m.small.diag);
+            self.started = true;
             return Ok(true);
-        };
+        }
+        let t = &self.throughput;
         let (n_off, n_diag) = t.compose_lens(&m.small);
         room(&mut self.next.off, n_off)?;
         room(&mut self.next.diag, n_diag)?;
         let (n_off, n_diag) = hybrid_compose_into(t, &m.small, &mut self.next.off, &mut self.next.diag)?;
         self.next.off.truncate(n_off);
         self.next.diag.truncate(n_diag);
-        std::mem::swap(t, &mut self.next);
+        std::mem::swap(&mut self.throughput, &mut self.next);
         Ok(true)
     }
 
     fn connect(&mut self, e: &Emission, _: &mut Rng) -> Result<[f64; 3]> {
-        let Some(t) = &self.throughput else {
+        if !self.started {
             return Ok(inner3(&self.observer.lobes, &e.lobes));
-        };
+        }
+        let t = &self.throughput;
         room(&mut self.spectrum, t.output_len(e.lobes.len()))?;
         let n = hybrid_apply_into(t, &e.lobes, &mut self.spectrum)?;
         Ok(inner3(&self.observer.lobes, &self.spectrum[..n]))
