@@ -133,14 +133,16 @@ fn shipped_disk_kernel_meets_the_two_percent_target() {
     }
 }
 
-/// The shipped kernels against exact harmonic solutions (no Monte Carlo noise), at 128²: beyond
-/// 0.05 of the boundary the disk is within 2% (measured 0.5–1.2%), and over the whole interior
-/// within 4% (measured 1.6–2.8%: the rim pixels, nearer the boundary than a reference pixel,
-/// carry most of the error). The star kernel does not meet the 2% yet; its bounds guard
-/// the measured 1.7–3.0% beyond the inset and 5.3–14.5% over the interior against regressions.
+/// The shipped kernels against exact harmonic solutions (no Monte Carlo noise), at 128², as
+/// (domain, bound beyond 0.05 of the boundary, bound over the whole interior), each a little above
+/// what was measured. The disk meets 2% beyond the inset (measured 0.5–1.2%; 1.6–2.8% over the
+/// interior, where the rim pixels, nearer the boundary than a reference pixel, carry most of the
+/// error). The others do not meet the 2% yet, and their bounds guard what they read
+/// against regressions: star 1.7–3.0% / 5.3–14.5%, occluder 1.4–1.9% / 2.4–3.6%, open-curve
+/// 1.7–5.6% / 2.6–5.4%.
 #[test]
 fn shipped_kernels_against_exact_harmonic_solutions() {
-    let cases = [("disk", 0.02, 0.04), ("star", 0.04, 0.16)];
+    let cases = [("disk", 0.02, 0.04), ("star", 0.04, 0.16), ("occluder", 0.025, 0.045), ("open-curve", 0.065, 0.065)];
     for (name, inset_bound, all_bound) in cases {
         let file = Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("data/poisson_{name}_kernel.safetensors"));
         let kernel = gilo_core::io::read_mixture(&file).unwrap();
