@@ -22,7 +22,8 @@
 //! # Environment
 //! * `GILO_MUTATIONS`: cases per loader (default 2000, under a minute in `--release` on a
 //!   busy 2-core machine; the figure, 10⁴, takes about three minutes).
-//! * `GILO_MUTATION_SEED`: the seed (default: from the clock). It is printed with the count.
+//! * `GILO_MUTATION_SEED`: the seed (default: a fixed one, so that every run, CI included, tests
+//!   the same mutants; set it to explore others). It is printed with the count.
 //! * `GILO_MUTATION_ONLY`: comma-separated loader names to run (default: all).
 //! * `GILO_MUTATION_CASE`: run only this case index (to replay a failure), and keep its mutant
 //!   (the path is printed).
@@ -520,12 +521,13 @@ struct Tally {
     peak_of_file: f64,
 }
 
+/// The seed of every run that sets none (CI's), so that a failure replays without being told.
+const DEFAULT_SEED: u64 = 1_797_415_151_609_097_018;
+
 #[test]
 fn every_loader_survives_mutations() {
     let count: usize = env("GILO_MUTATIONS").unwrap_or(2000);
-    let seed: u64 = env("GILO_MUTATION_SEED").unwrap_or_else(|| {
-        std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(1, |d| d.as_nanos() as u64)
-    });
+    let seed: u64 = env("GILO_MUTATION_SEED").unwrap_or(DEFAULT_SEED);
     let only: Option<String> = env("GILO_MUTATION_ONLY");
     let replay: Option<usize> = env("GILO_MUTATION_CASE");
     install_hooks(Duration::from_secs_f64(env("GILO_MUTATION_TIMEOUT_S").unwrap_or(5.0)));

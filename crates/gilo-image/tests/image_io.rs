@@ -188,15 +188,20 @@ fn radiance_hdr_matches_the_exr_it_was_encoded_from() {
 #[test]
 fn radiance_hdr_bad_input_names_the_file() {
     let d = dir("hdr-bad");
-    let cases: [(&str, Vec<u8>); 3] = [
-        ("garbage.hdr", b"P6 not radiance".to_vec()),
-        ("truncated.hdr", flat_rgbe(4, 4, &[[1, 2, 3, 130]; 5])),
-        ("huge.hdr", b"#?RADIANCE\nFORMAT=32-bit_rle_rgbe\n\n-Y 1000000 +X 1000000\n".to_vec()),
+    // A header within MAX_SIDE that declares 4.6M pixels in a 3 kB file (a truncated map): refused
+    // before its 55 MB of pixels are allocated.
+    let mut short = b"#?RADIANCE\nFORMAT=32-bit_rle_rgbe\n\n-Y 2300 +X 2000\n".to_vec();
+    short.extend(std::iter::repeat_n(7u8, 2800));
+    let cases: [(&str, Vec<u8>, &str); 4] = [
+        ("garbage.hdr", b"P6 not radiance".to_vec(), ""),
+        ("truncated.hdr", flat_rgbe(4, 4, &[[1, 2, 3, 130]; 5]), ""),
+        ("huge.hdr", b"#?RADIANCE\nFORMAT=32-bit_rle_rgbe\n\n-Y 1000000 +X 1000000\n".to_vec(), "outside"),
+        ("short.hdr", short, "per byte"),
     ];
-    for (name, bytes) in cases {
+    for (name, bytes, why) in cases {
         let p = d.join(name);
         std::fs::write(&p, bytes).unwrap();
         let e = Image::read(&p).unwrap_err().to_string();
-        assert!(e.contains(name), "{name}: {e}");
+        assert!(e.contains(name) && e.contains(why), "{name}: {e}");
     }
 }
