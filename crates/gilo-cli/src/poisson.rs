@@ -11,7 +11,7 @@ use gilo_poisson::boundary::{SpanValues, read_boundary};
 use gilo_poisson::harmonic::{self, Harmonic};
 use gilo_poisson::kernel::{DISK_RECIPE, finish_kernel, fit_config, kernel_domain, kernel_slicer};
 use gilo_poisson::reference::{ReferenceSpec, harmonic_measure_part};
-use gilo_poisson::solve::solve;
+use gilo_poisson::solve::{DEFAULT_BUDGET, SolveSettings, solve};
 use gilo_poisson::wos::WosOptions;
 use gilo_poisson::{Domain, ReferenceVolume, wos};
 use gilo_raster::Backend;
@@ -35,7 +35,8 @@ pub enum PoissonCommand {
     /// Checks a kernel against exact solutions: harmonic functions of the plane, whose boundary
     /// values make them the solution on any domain (no Monte Carlo noise).
     Check(CheckArgs),
-    /// The whole pipeline on `disk` and `star`: accuracy, WoS, culling, timings, baselines → report.html.
+    /// The whole pipeline on `disk`, `star`, `occluder` and `open-curve`: accuracy, WoS, exact harmonic
+    /// solutions, culling and budget, timings, baselines → report.html.
     Demo(crate::poisson_demo::PoissonDemoArgs),
 }
 
@@ -156,6 +157,14 @@ pub struct SolveArgs {
     /// The paper's K-σ overlap test.
     #[arg(long, allow_hyphen_values = true)]
     cull_sigma: Option<f64>,
+    /// The rasteriser's global error budget ε: ∫|u − u_ε| ≤ ε Σ|w| over the output lobes, with
+    /// light, wide lobes cut hard or dropped (0 keeps every footprint whole).
+    #[arg(long, default_value_t = DEFAULT_BUDGET, allow_hyphen_values = true)]
+    budget: f64,
+    /// Leave u unnormalised: skip the division by the kernel's unit response K[1] that makes
+    /// constants exact (see `gilo_poisson::solve::Solver`).
+    #[arg(long)]
+    no_normalise: bool,
     /// Where the rasteriser runs.
     #[arg(long, value_enum, default_value_t = Backend::default())]
     backend: Backend,
@@ -186,6 +195,9 @@ pub struct CheckArgs {
     /// Also write each case's error image `|u − f|` (EXR with a PNG preview) into this folder.
     #[arg(long)]
     out: Option<PathBuf>,
+    /// Check the unnormalised kernel (no division by its unit response K[1]).
+    #[arg(long)]
+    no_normalise: bool,
 }
 
 /// `gilo poisson check`: one JSON line per harmonic function and size, with the relative L2 and
@@ -194,9 +206,10 @@ fn check(a: CheckArgs) -> Result<(), GiloError> {
     let kernel = read_mixture(&a.kernel)?;
     let domain = kernel_domain(&kernel).map_err(|e| e.in_file(&a.kernel))?;
     let sizes: Vec<(u32, u32)> = a.sizes.split(',').map(parse_size).collect::<Result<_, _>>()?;
+    let settings = SolveSettings { normalise: !a.no_normalise, ..SolveSettings::exact(a.backend) };
     for (k, f) in Harmonic::ALL.into_iter().enumerate() {
         for &(w, h) in &sizes {
-            let c = harmonic::check(&kernel, &domain, f, (w, h), a.samples, a.inset, a.backend)?;
+            let c = harmonic::check(&kernel, &domain, f, (w, h), a.samples, a.inset, &settings)?;
             if let Some(dir) = &a.out {
                 std::fs::create_dir_all(dir).map_err(|e| GiloError::Io(e).in_file(dir))?;
                 write_with_preview(&c.error, &dir.join(format!("error_{k}_{w}x{h}.exr")))?;
@@ -304,14 +317,18 @@ pub fn run(cmd: PoissonCommand) -> Result<(), GiloError> {
             let kernel = read_mixture(&a.kernel)?;
             let domain = kernel_domain(&kernel).map_err(|e| e.in_file(&a.kernel))?;
             let g = read_boundary(&a.boundary, &domain.z_spans())?;
-            let policy = CullPolicy { mass_eps: a.cull_mass, sigma_k: a.cull_sigma };
-            policy.check()?;
-            let s = solve(&kernel, &g, &domain, parse_size(&a.size)?, &policy, a.backend)?;
+            let settings = SolveSettings {
+                cull: CullPolicy { mass_eps: a.cull_mass, sigma_k: a.cull_sigma },
+                budget: (a.budget != 0.0).then_some(a.budget),
+                backend: a.backend,
+                normalise: !a.no_normalise,
+            };
+            let s = solve(&kernel, &g, &domain, parse_size(&a.size)?, &settings)?;
             write_with_preview(&s.image, &a.output)?;
             println!(
                 "{}",
-                json!({"output_lobes": s.output.len(), "cull": s.stats.to_json(&policy),
-                                  "seconds_apply": s.seconds.0, "seconds_splat": s.seconds.1})
+                json!({"output_lobes": s.output.len(), "cull": s.stats.to_json(&settings.cull), "budget": settings.budget,
+                       "seconds_apply": s.seconds.0, "seconds_splat": s.seconds.1})
             );
         }
         PoissonCommand::Wos(a) => {

@@ -1,11 +1,12 @@
-//! `gilo poisson demo`: the Poisson experiment of [`gilo_poisson::demo`] on `disk` and `star`
+//! `gilo poisson demo`: the Poisson experiment of [`gilo_poisson::demo`] on `disk`, `star`,
+//! `occluder` (a square with a slanted bar inside: two curves) and `open-curve` (a slit)
 //! with the shipped kernels (or refitted ones), written as `report.html` + `report.json`.
 
 use clap::Args;
 use gilo_core::{GiloError, Mixture};
 use gilo_poisson::Domain;
 use gilo_poisson::demo::{DemoConfig, DomainRun, Step};
-use gilo_poisson::kernel::{DISK_RECIPE, KernelRecipe, STAR_RECIPE, make_kernel};
+use gilo_poisson::kernel::{COMPLEX_RECIPE, DISK_RECIPE, KernelRecipe, STAR_RECIPE, make_kernel};
 use gilo_report::{HtmlPage, write_json};
 use indicatif::ProgressBar;
 use serde_json::{Value, json};
@@ -14,10 +15,16 @@ use std::time::Instant;
 
 const DISK_KERNEL: &[u8] = include_bytes!("../data/poisson_disk_kernel.safetensors");
 const STAR_KERNEL: &[u8] = include_bytes!("../data/poisson_star_kernel.safetensors");
+const OCCLUDER_KERNEL: &[u8] = include_bytes!("../data/poisson_occluder_kernel.safetensors");
+const OPEN_CURVE_KERNEL: &[u8] = include_bytes!("../data/poisson_open-curve_kernel.safetensors");
 
 /// The built-in domains of the demo, their shipped kernels and the recipes that made them.
-pub(crate) const DOMAINS: [(&str, &[u8], KernelRecipe); 2] =
-    [("disk", DISK_KERNEL, DISK_RECIPE), ("star", STAR_KERNEL, STAR_RECIPE)];
+pub(crate) const DOMAINS: [(&str, &[u8], KernelRecipe); 4] = [
+    ("disk", DISK_KERNEL, DISK_RECIPE),
+    ("star", STAR_KERNEL, STAR_RECIPE),
+    ("occluder", OCCLUDER_KERNEL, COMPLEX_RECIPE),
+    ("open-curve", OPEN_CURVE_KERNEL, COMPLEX_RECIPE),
+];
 
 /// Options of `gilo poisson demo`.
 #[derive(Args)]
@@ -25,8 +32,9 @@ pub struct PoissonDemoArgs {
     /// Output folder (report.html, report.json, images).
     #[arg(long, default_value = "gilo-poisson-demo")]
     out: PathBuf,
-    /// Recompute the WoS references and refit both kernels instead of using the shipped ones
-    /// (the shipped ones were made this way: about 20 minutes for the disk and 3 for the star here).
+    /// Recompute the WoS references and refit every kernel instead of using the shipped ones
+    /// (the shipped ones were made this way: about 20 minutes for the disk and 3–5 for each other
+    /// domain here).
     #[arg(long)]
     refit: bool,
     /// Resolution of the accuracy images.
@@ -69,7 +77,8 @@ pub fn run(a: PoissonDemoArgs) -> Result<(), GiloError> {
     };
     let mut page = HtmlPage::new("gilo poisson demo");
     page.paragraph(&format!(
-        "Kernels: {}. Errors are relative L2 against the closed form (disk) or a WoS reference (star).",
+        "Kernels: {}. Errors are relative L2 against the closed form (disk), a WoS reference (other domains) \
+         or exact harmonic functions (every domain, no reference noise).",
         if a.refit {
             "refitted in this run"
         } else {

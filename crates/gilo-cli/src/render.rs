@@ -34,6 +34,10 @@ pub struct RenderArgs {
     /// Relative mass each lobe may lose to its cutoff (L1 error ≤ tolerance · Σ|w|).
     #[arg(long, default_value_t = DEFAULT_TOLERANCE)]
     pub tolerance: f64,
+    /// A global L1 budget instead: the whole image may lose at most `budget · Σ|w|`, shared out
+    /// by weight and footprint, so light, wide lobes are cut hardest or dropped.
+    #[arg(long, conflicts_with = "tolerance")]
+    pub budget: Option<f64>,
     /// Patch-id mask: a greyscale or indexed PNG of the output size.
     #[arg(long, requires = "patch_ids")]
     pub mask: Option<PathBuf>,
@@ -82,6 +86,7 @@ pub fn run(a: RenderArgs) -> Result<(), GiloError> {
     opts.backend = a.backend;
     opts.filter = a.filter;
     opts.tolerance = a.tolerance;
+    opts.budget = a.budget;
     if let (Some(mask), Some(ids)) = (&a.mask, &a.patch_ids) {
         let mask_img = read_mask_png(mask)?;
         let patch_ids = read_patch_ids(ids)?;

@@ -46,9 +46,9 @@ fn demo_page_references_images_and_plots_that_parse() {
     assert!(!html.contains("NaN") && !html.contains("inf"), "non-finite figures on the page");
 
     let images = sources(&html);
-    // Five images per case, three cases per domain, two domains, the spectral swatches, and the
-    // spectral render (reference, HWSS, FWD).
-    assert_eq!(images.len(), 5 * 3 * 2 + 1 + 3, "{images:?}");
+    // Five images per case, three cases per domain, two domains; three harmonic error maps per
+    // domain, four domains; the spectral swatches, and the spectral render (reference, HWSS, FWD).
+    assert_eq!(images.len(), 5 * 3 * 2 + 3 * 4 + 1 + 3, "{images:?}");
     for src in &images {
         let image = gilo_image::Image::read(&d.join(src)).unwrap_or_else(|e| panic!("{src}: {e}"));
         assert!(image.width > 0 && image.height > 0 && image.data.iter().all(|v| v.is_finite()), "{src}");
@@ -72,6 +72,16 @@ fn demo_page_references_images_and_plots_that_parse() {
         for case in cases {
             assert!(case["rel_l2"].as_f64().unwrap() < 0.5, "{domain}: {case}");
             assert!(case["equal_error_time_ratio"].as_f64().unwrap().is_finite(), "{domain}: {case}");
+        }
+    }
+    for domain in ["disk", "star", "occluder", "open-curve"] {
+        let rows = report["poisson"]["harmonic"][domain].as_array().unwrap();
+        assert_eq!(rows.len(), 3, "{domain}");
+        for row in rows {
+            assert!(
+                row["rel_l2"].as_f64().unwrap() < 0.3 && row["worst_pixel"].as_f64().unwrap() < 1.0,
+                "{domain}: {row}"
+            );
         }
     }
     assert_eq!(report["spectral"]["rows"].as_array().unwrap().len(), 3 * 2);

@@ -2,10 +2,9 @@
 //! CSV boundaries) → WoS → inverse; bad input naming the file; the shipped disk kernel meeting
 //! the ≤ 2% target on unseen boundary values; and `gilo poisson demo` writing its report.
 
-use gilo_core::CullPolicy;
 use gilo_poisson::boundary::{SpanValues, held_out_cases, narrow_spike_cases, spike_cases};
 use gilo_poisson::harmonic::{self, Harmonic};
-use gilo_poisson::solve::solve;
+use gilo_poisson::solve::{SolveSettings, solve};
 use gilo_poisson::{Domain, disk};
 use gilo_raster::render::Backend;
 use std::path::Path;
@@ -125,7 +124,7 @@ fn shipped_disk_kernel_meets_the_two_percent_target() {
             let values = SpanValues::new(g, &domain.z_spans()).unwrap();
             let f = |z: f64| values.eval(z);
             let exact = disk::closed_form_image(&f, size, size).unwrap();
-            let s = solve(&kernel, g, &domain, (size, size), &CullPolicy::NONE, Backend::Cpu).unwrap();
+            let s = solve(&kernel, g, &domain, (size, size), &SolveSettings::exact(Backend::Cpu)).unwrap();
             let err = disk::rel_l2_within(&s.image, &exact, 0.95).unwrap();
             println!("{size}² {name}: rel L2 {err:.4}");
             assert!(err <= 0.02, "{size}² {name}: rel L2 {err}");
@@ -133,31 +132,43 @@ fn shipped_disk_kernel_meets_the_two_percent_target() {
     }
 }
 
-/// The shipped kernels against exact harmonic solutions (no Monte Carlo noise), at 128², as
-/// (domain, bound beyond 0.05 of the boundary, bound over the whole interior), each a little above
-/// what was measured. The disk meets 2% beyond the inset (measured 0.5–1.2%; 1.6–2.8% over the
-/// interior, where the rim pixels, nearer the boundary than a reference pixel, carry most of the
-/// error). The others do not meet the 2% yet, and their bounds guard what they read
-/// against regressions: star 1.7–3.0% / 5.3–14.5%, occluder 1.4–1.9% / 2.4–3.6%, open-curve
-/// 1.7–5.6% / 2.6–5.4%.
+/// The shipped kernels against exact harmonic solutions (no Monte Carlo noise), at 128².
+///
+/// Per domain: bounds beyond 0.05 of the boundary and over the whole interior for the normalised
+/// solve (`u = K[g] / K[1]`, the default), each a little above what was measured, and for the
+/// kernel's own unit response `K[1]` (unnormalised, f ≡ 1), which guards the fit itself.
+/// Normalised, measured: disk 0.3–1.1% over the interior, occluder 0.4–1.3% (both within the
+/// issue's 2%), star 0.4–2.9% (1.1–2.7% beyond the inset), open-curve 1.8–4.7% (its Re (x+iy)³
+/// error lies away from the rim: 5.5% beyond the inset). Unnormalised the same kernels read
+/// 1.7–2.8%, 5.9–14.6%, 2.4–3.6% and 2.6–5.4%.
 #[test]
 fn shipped_kernels_against_exact_harmonic_solutions() {
-    let cases = [("disk", 0.02, 0.04), ("star", 0.04, 0.16), ("occluder", 0.025, 0.045), ("open-curve", 0.065, 0.065)];
-    for (name, inset_bound, all_bound) in cases {
+    // (domain, normalised inset bound, normalised interior bound, unit-response inset, interior)
+    let cases = [
+        ("disk", 0.02, 0.02, 0.02, 0.04),
+        ("star", 0.03, 0.035, 0.04, 0.16),
+        ("occluder", 0.02, 0.02, 0.025, 0.045),
+        ("open-curve", 0.06, 0.055, 0.065, 0.065),
+    ];
+    for (name, inset_bound, all_bound, unit_inset, unit_all) in cases {
         let file = Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("data/poisson_{name}_kernel.safetensors"));
         let kernel = gilo_core::io::read_mixture(&file).unwrap();
         let domain = Domain::builtin(name).unwrap();
         for f in Harmonic::ALL {
-            let c = harmonic::check(&kernel, &domain, f, (128, 128), 1024, 0.05, Backend::Cpu).unwrap();
+            let unit = f == Harmonic::One;
+            let settings = SolveSettings { normalise: !unit, ..SolveSettings::exact(Backend::Cpu) };
+            let c = harmonic::check(&kernel, &domain, f, (128, 128), 1024, 0.05, &settings).unwrap();
             println!(
-                "{name} {}: rel L2 {:.4} (worst {:.3}), beyond 0.05: {:.4} (worst {:.3}), rim bias {:+.4}",
+                "{name} {}{}: rel L2 {:.4} (worst {:.3}), beyond 0.05: {:.4} (worst {:.3}), rim bias {:+.4}",
                 f.name(),
+                if unit { " (unnormalised)" } else { "" },
                 c.all.rel_l2,
                 c.all.worst,
                 c.inset.rel_l2,
                 c.inset.worst,
                 c.rim_bias
             );
+            let (inset_bound, all_bound) = if unit { (unit_inset, unit_all) } else { (inset_bound, all_bound) };
             assert!(c.inset.rel_l2 <= inset_bound, "{name} {}: {} beyond the inset", f.name(), c.inset.rel_l2);
             assert!(c.all.rel_l2 <= all_bound, "{name} {}: {} over the interior", f.name(), c.all.rel_l2);
         }
@@ -183,7 +194,7 @@ fn demo_writes_a_complete_report() {
     let summary = json(&o);
     assert!(summary["seconds"].as_f64().unwrap() > 0.0);
     let report: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("report.json")).unwrap()).unwrap();
-    for domain in ["disk", "star"] {
+    for domain in ["disk", "star", "occluder", "open-curve"] {
         let r = &report[domain];
         let accuracy = r["accuracy"].as_array().unwrap();
         assert_eq!(accuracy.len(), 3);
@@ -192,14 +203,27 @@ fn demo_writes_a_complete_report() {
             assert!(err.is_finite() && err < 0.5, "{domain}: {case}");
             let ratio = case["equal_error_time_ratio"].as_f64().unwrap();
             // On the disk the reference is exact, so WoS needs more than our time to match us.
-            assert!(ratio.is_finite() && (domain == "star" || ratio > 1.0), "{domain}: {case}");
+            assert!(ratio.is_finite() && (domain != "disk" || ratio > 1.0), "{domain}: {case}");
         }
         // Five spikes at the demo size and twice it, on the disk only.
         let spikes = r["spikes"].as_array().map_or(0, Vec::len);
         assert_eq!(spikes, if domain == "disk" { 10 } else { 0 });
         let culling = r["culling"].as_array().unwrap();
-        assert_eq!(culling.len(), 4);
+        assert_eq!(culling.len(), 6);
         assert!(culling[1]["kept_fraction"].as_f64().unwrap() < 1.0);
+        // The rasteriser budgets (1e-3 and 1e-2 of Σ|w| in L1) barely move the solution.
+        for row in &culling[4..] {
+            let change = row["rel_l2_vs_unculled"].as_f64().unwrap();
+            assert!(row["budget"].is_f64() && change < 0.02, "{domain}: {row}");
+        }
+        // Exact harmonic solutions: three functions, finite errors, every error map written.
+        let harmonic = r["harmonic"].as_array().unwrap();
+        assert_eq!(harmonic.len(), 3);
+        for (k, h) in harmonic.iter().enumerate() {
+            let err = h["rel_l2"].as_f64().unwrap();
+            assert!(err.is_finite() && err < 0.2, "{domain}: {h}");
+            assert!(out.join(domain).join(format!("harmonic_error_{}.png", k + 1)).exists(), "{domain}: {h}");
+        }
         assert_eq!(r["timings"]["rows"].as_array().unwrap().len(), 8);
         assert_eq!(r["baselines"].as_array().unwrap().len(), 3);
         for f in

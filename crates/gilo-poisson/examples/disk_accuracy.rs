@@ -4,9 +4,8 @@
 //! sizes: `cargo run --release -p gilo-poisson --example disk_accuracy -- KERNEL [SIZE...]`
 //! (default sizes 64 128 256).
 
-use gilo_core::CullPolicy;
 use gilo_poisson::boundary::{SpanValues, held_out_cases, narrow_spike_cases, spike_cases};
-use gilo_poisson::solve::solve;
+use gilo_poisson::solve::{SolveSettings, solve};
 use gilo_poisson::{Domain, disk};
 use gilo_raster::render::Backend;
 
@@ -30,7 +29,7 @@ fn main() -> gilo_core::Result<()> {
         for &size in &sizes {
             let f = |z: f64| values.eval(z);
             let exact = disk::closed_form_image(&f, size, size)?;
-            let s = solve(&kernel, g, &domain, (size, size), &CullPolicy::NONE, Backend::Cpu)?;
+            let s = solve(&kernel, g, &domain, (size, size), &SolveSettings::exact(Backend::Cpu))?;
             print!("{:>9.2}%", 100.0 * disk::rel_l2_within(&s.image, &exact, 0.95)?);
         }
         println!();

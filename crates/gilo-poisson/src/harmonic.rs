@@ -6,10 +6,9 @@
 
 use crate::boundary::fit_samples_adaptive;
 use crate::domain::Domain;
-use crate::solve::solve;
-use gilo_core::{CullPolicy, Mixture, Result};
+use crate::solve::{SolveSettings, solve};
+use gilo_core::{Mixture, Result};
 use gilo_image::Image;
-use gilo_raster::render::Backend;
 
 /// A harmonic function of the plane (`Δf = 0` everywhere).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -123,10 +122,10 @@ pub fn check(
     (width, height): (u32, u32),
     samples: usize,
     inset: f64,
-    backend: Backend,
+    settings: &SolveSettings,
 ) -> Result<HarmonicCheck> {
     let g = f.boundary_values(domain, samples)?;
-    let u = solve(kernel, &g, domain, (width, height), &CullPolicy::NONE, backend)?.image;
+    let u = solve(kernel, &g, domain, (width, height), settings)?.image;
     let exact = f.exact_image(domain, width, height)?;
     let grid = domain.grid(width, height)?;
     let mask = domain.interior(&grid);

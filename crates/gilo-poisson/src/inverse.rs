@@ -1,5 +1,7 @@
 //! The inverse boundary-value problem (the paper's Fig. 14): with the kernel fixed, optimise the
-//! boundary mixture g so that the solve matches a target u. The solve is linear in g's weights,
+//! boundary mixture g so that the solve matches a target u. The solve is normalised by the
+//! kernel's unit response as [`Solver`] normalises it (`u = K[g]/m` with m fixed, so the image
+//! gradient is divided by m before the splat's backward pass). It is linear in g's weights,
 //! which start at their least-squares optimum on an even basis of lobes; Adam can then refine every
 //! parameter. The solve is differentiable in closed form; for a kernel lobe (w, μx, μy, Σxx, Σxy, σyy) and an input lobe (v, m, s) with
 //! `T = σyy + s`, `δ = m − μy`, `a = δ/T`, `N = e^{−δa/2}/√(2πT)` (MATH.md §2 with 1D y):
@@ -19,7 +21,7 @@
 use crate::boundary::{Z_OVERLAP_CUTOFF, split_by_span};
 use crate::domain::Domain;
 use crate::domain::{ZSpan, span_of};
-use crate::solve::solve_options;
+use crate::solve::{SolveSettings, Solver, normalise, solve_options};
 use gilo_core::{GiloError, Mixture, Result, linalg};
 use gilo_fit::adam::{Adam, AdamConfig, ParamGroup, Schedule};
 use gilo_fit::loss::{ImageShape, LossKind, Mask, loss};
@@ -79,11 +81,22 @@ pub struct InverseProblem<'a> {
     parts: Vec<Mixture>,
     options: gilo_raster::render::RenderOptions,
     mask: Vec<u8>,
+    /// The kernel's unit response K[1]: solves are normalised as [`Solver`] does.
+    unit: Image,
 }
 
 impl<'a> InverseProblem<'a> {
-    /// Prepares the problem for boundary mixtures of `k` lobes.
+    /// Prepares the problem for boundary mixtures of `k` lobes (solving the kernel's unit
+    /// response once).
     pub fn new(kernel: &'a Mixture, domain: &Domain, target: &'a Image, k: usize, backend: Backend) -> Result<Self> {
+        Self::check(kernel, target, k)?;
+        let settings = SolveSettings::exact(backend);
+        let solver = Solver::new(kernel, domain, (target.width, target.height), &settings)?;
+        let unit = solver.unit_response().map(|(u, _)| u.clone()).expect("exact settings normalise");
+        Self::with_unit(kernel, domain, target, k, backend, unit)
+    }
+
+    fn check(kernel: &Mixture, target: &Image, k: usize) -> Result<()> {
         if kernel.dim() != 3 || kernel.out_dim() != Some(2) || kernel.channels() != 1 || k == 0 {
             return Err(GiloError::Dimension(
                 "the inverse solve needs a 1-channel (x, y | z) kernel and ≥ 1 lobe".into(),
@@ -92,13 +105,26 @@ impl<'a> InverseProblem<'a> {
         if target.channels != 1 {
             return Err(GiloError::Dimension("the target must have one channel".into()));
         }
+        Ok(())
+    }
+
+    /// [`InverseProblem::new`] with a unit response already solved.
+    fn with_unit(
+        kernel: &'a Mixture,
+        domain: &Domain,
+        target: &'a Image,
+        k: usize,
+        backend: Backend,
+        unit: Image,
+    ) -> Result<Self> {
+        Self::check(kernel, target, k)?;
         let spans = domain.z_spans();
         let parts = split_by_span(kernel, &spans, 2)?;
         let lobes = k * 3 * kernel.len();
-        let options = solve_options(domain, target.width, target.height, lobes, backend)?;
+        let options = solve_options(domain, target.width, target.height, lobes, &SolveSettings::exact(backend))?;
         let grid = domain.grid(target.width, target.height)?;
         let mask = domain.interior(&grid).into_iter().map(u8::from).collect();
-        Ok(Self { kernel, target, k, spans, parts, options, mask })
+        Ok(Self { kernel, target, k, spans, parts, options, mask, unit })
     }
 
     /// The output mixture of parameters `p = [v | m | ρ]`, pair by pair (z-culled), with the
@@ -141,10 +167,12 @@ impl<'a> InverseProblem<'a> {
         Ok((out, pairs, options))
     }
 
-    /// The solve for parameters `p = [v | m | ρ]` (0 outside the domain).
+    /// The (normalised) solve for parameters `p = [v | m | ρ]` (0 outside the domain).
     pub fn render(&self, p: &[f64]) -> Result<Image> {
         let (out, _, options) = self.forward(p)?;
-        render_mixture(&out, &options)
+        let mut image = render_mixture(&out, &options)?;
+        normalise(&mut image, &self.unit);
+        Ok(image)
     }
 
     /// The forward solve for parameters `p = [v | m | ρ]`, its loss against the target (mean
@@ -153,10 +181,13 @@ impl<'a> InverseProblem<'a> {
         let (target, k) = (self.target, self.k);
         let (out, pairs, options) = self.forward(p)?;
         let opts = &options;
-        let img = render_mixture(&out, opts)?;
+        let mut img = render_mixture(&out, opts)?;
+        normalise(&mut img, &self.unit);
         let shape = ImageShape { width: target.width as usize, height: target.height as usize, channels: 1 };
         let l = loss(&LossKind::L2, shape, &img.data, &target.data, Some(Mask::U8(&self.mask)))?;
-        let dimg = Image::from_data(target.width, target.height, 1, l.grad)?;
+        // u = splat / m with m fixed: ∂L/∂splat = ∂L/∂u / m.
+        let mut dimg = Image::from_data(target.width, target.height, 1, l.grad)?;
+        normalise(&mut dimg, &self.unit);
         let lg = render_backward(&out, opts, &dimg)?;
         let mut grad = vec![0.0; 3 * k];
         for (o, &Pair { span, kernel: i, input: j, t, delta, a, n }) in pairs.iter().enumerate() {
@@ -185,7 +216,14 @@ impl<'a> InverseProblem<'a> {
 /// diagonal). Each basis image `B_j` is one unit-weight lobe's solve.
 fn least_squares_weights(problem: &InverseProblem<'_>, domain: &Domain, p: &mut [f64]) -> Result<()> {
     let k = problem.k;
-    let single = InverseProblem::new(problem.kernel, domain, problem.target, 1, problem.options.backend)?;
+    let single = InverseProblem::with_unit(
+        problem.kernel,
+        domain,
+        problem.target,
+        1,
+        problem.options.backend,
+        problem.unit.clone(),
+    )?;
     let inside: Vec<usize> = problem.mask.iter().enumerate().filter(|(_, m)| **m != 0).map(|(i, _)| i).collect();
     let basis = (0..k)
         .map(|j| {

@@ -76,6 +76,10 @@ pub const DISK_RECIPE: KernelRecipe = KernelRecipe {
 /// 0.067 with pixel averages and 0.12 with point values; a 128² grid or 2400 lobes did not help).
 pub const STAR_RECIPE: KernelRecipe = KernelRecipe { res: 64, walks: 16000, ..DISK_RECIPE };
 
+/// The recipe of the `occluder` and `open-curve` kernels shipped with `gilo poisson demo`: the
+/// CLI defaults (`gilo poisson reference --res 64`, then `gilo poisson fit --gaussians 1200`).
+pub const COMPLEX_RECIPE: KernelRecipe = KernelRecipe { res: 64, ..DISK_RECIPE };
+
 /// Makes a kernel by `recipe`: the WoS reference, then [`fit_kernel`] with [`fit_config`].
 pub fn make_kernel(
     domain: &crate::domain::Domain,

@@ -1,7 +1,7 @@
 //! The runtime solve (the paper's Fig. 8): boundary values as a 1D mixture, the kernel applied in
 //! closed form with culling (MATH.md §2), and the output mixture splatted with the interior mask.
 
-use crate::boundary::{SpanValues, split_by_span};
+use crate::boundary::{SpanValues, fit_samples_adaptive, split_by_span};
 use crate::domain::Domain;
 use gilo_core::{CullPolicy, CullStats, Mixture, Result, ops};
 use gilo_image::{Image, MaskImage};
@@ -21,56 +21,185 @@ pub struct Solution {
     pub seconds: (f64, f64),
 }
 
-/// The render options of a solve: the bounding box, and a patch mask that keeps the interior.
+/// The CLI's default rasteriser budget for a solve: 0.1% of the output's Σ|w| in L1, ten times
+/// below the 1–2% the shipped kernels reach against exact solutions.
+pub const DEFAULT_BUDGET: f64 = 1e-3;
+
+/// How a solve trades accuracy for speed, and where it splats.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SolveSettings {
+    /// Which (kernel lobe, input lobe) pairs the apply drops ([`CullPolicy`]).
+    pub cull: CullPolicy,
+    /// The rasteriser's global relative L1 budget ε for the output lobes
+    /// ([`gilo_raster::budget`]); `None` keeps every lobe's full footprint (τ = 1e-4 each).
+    pub budget: Option<f64>,
+    /// Where the rasteriser runs.
+    pub backend: Backend,
+    /// Divide by the kernel's unit response so constants are reproduced exactly ([`Solver`]).
+    pub normalise: bool,
+}
+
+impl Default for SolveSettings {
+    /// No culling, no budget, normalised, the default backend.
+    fn default() -> Self {
+        Self::exact(Backend::default())
+    }
+}
+
+impl SolveSettings {
+    /// No culling and no budget, normalised: the most accurate solve of the kernel.
+    pub fn exact(backend: Backend) -> Self {
+        Self { cull: CullPolicy::NONE, budget: None, backend, normalise: true }
+    }
+
+    /// Rejects bad culling thresholds and budgets outside (0, 1).
+    pub fn check(&self) -> Result<()> {
+        self.cull.check()?;
+        match self.budget {
+            Some(e) if !(e > 0.0 && e < 1.0) => {
+                Err(gilo_core::GiloError::InvalidArgument(format!("error budget must be in (0, 1), got {e}")))
+            }
+            _ => Ok(()),
+        }
+    }
+}
+
+/// The render options of a solve: the bounding box, a patch mask that keeps the interior, and
+/// the settings' backend and budget.
 pub fn solve_options(
     domain: &Domain,
     width: u32,
     height: u32,
     lobes: usize,
-    backend: Backend,
+    settings: &SolveSettings,
 ) -> Result<RenderOptions> {
     let grid = domain.grid(width, height)?;
     let ids = domain.interior(&grid).into_iter().map(u32::from).collect();
     let mut o = RenderOptions::new(width, height, domain.bbox());
-    o.backend = backend;
+    o.backend = settings.backend;
+    o.budget = settings.budget;
     o.mask = Some(PatchMask { mask: MaskImage { width, height, ids }, patch_ids: vec![1; lobes] });
     Ok(o)
 }
 
-/// Solves for boundary values `g`: `u = Σ_c K_c[g_c]`, span by span (one per boundary curve):
-/// the kernel lobes of span `c` (by their z mean, [`split_by_span`]) meet only the lobes of `g`
-/// on that span, with their copies at `z ± p_c` on a closed span ([`SpanValues::input_for`]).
-/// The output holds every span's lobes, and the culling statistics summed over the spans (also
-/// in its `meta.cull`).
+/// Boundary samples of the unit function behind [`Solver`]'s normaliser.
+const UNIT_SAMPLES: usize = 1024;
+
+/// Below this the unit response is taken as this (pixels the kernel barely covers).
+pub const MIN_UNIT_RESPONSE: f32 = 0.05;
+
+/// A kernel ready to solve on one domain at one size: the render options and, when
+/// normalising, the kernel's unit response `m(x) = K[1](x)`, computed once.
+///
+/// **Normalisation.** The harmonic measure is a probability measure: `∫ P(x, z) dz = 1` at every
+/// interior point, so constants are reproduced exactly. A fitted kernel breaks this next to the
+/// boundary, where `P(x, ·)` tends to a delta its lobes cannot follow, and a mass error there
+/// becomes an error in u of the size of g itself (up to 0.74 of max |f| on the shipped star).
+/// Dividing by the kernel's own unit response, `u = K[g] / max(K[1], MIN_UNIT_RESPONSE)`, makes
+/// the operator reproduce constants again (a Shepard correction); it stays linear in g. `K[1]`
+/// is the solve of unit boundary values fitted as a CSV is ([`unit_values`]).
+pub struct Solver<'a> {
+    kernel: &'a Mixture,
+    domain: &'a Domain,
+    size: (u32, u32),
+    settings: SolveSettings,
+    unit: Option<Image>,
+    unit_seconds: f64,
+}
+
+impl<'a> Solver<'a> {
+    /// Checks the settings and, when they normalise, solves unit boundary values once.
+    pub fn new(kernel: &'a Mixture, domain: &'a Domain, size: (u32, u32), settings: &SolveSettings) -> Result<Self> {
+        settings.check()?;
+        kernel.kernel_split("the Poisson kernel")?;
+        let mut solver = Self {
+            kernel,
+            domain,
+            size,
+            settings: SolveSettings { normalise: false, ..*settings },
+            unit: None,
+            unit_seconds: 0.0,
+        };
+        if settings.normalise {
+            let start = Instant::now();
+            let unit = solver.solve(&unit_values(domain)?)?.image;
+            solver.unit = Some(unit);
+            solver.unit_seconds = start.elapsed().as_secs_f64();
+            solver.settings.normalise = true;
+        }
+        Ok(solver)
+    }
+
+    /// The unit response `K[1]` (when normalising) and the seconds it took, once per solver.
+    pub fn unit_response(&self) -> Option<(&Image, f64)> {
+        self.unit.as_ref().map(|u| (u, self.unit_seconds))
+    }
+
+    /// Solves for boundary values `g`: `u = Σ_c K_c[g_c]`, span by span (one per boundary curve):
+    /// the kernel lobes of span `c` (by their z mean, [`split_by_span`]) meet only the lobes of
+    /// `g` on that span, with their copies at `z ± p_c` on a closed span
+    /// ([`SpanValues::input_for`]); then splatted and, when normalising, divided by the unit
+    /// response. The output holds every span's lobes (unnormalised), and the culling statistics
+    /// summed over the spans (also in its `meta.cull`).
+    pub fn solve(&self, g: &Mixture) -> Result<Solution> {
+        let policy = &self.settings.cull;
+        let spans = self.domain.z_spans();
+        let values = SpanValues::new(g, &spans)?;
+        let (nx, _) = self.kernel.kernel_split("the Poisson kernel")?;
+        let t0 = Instant::now();
+        let mut output = Mixture::new(nx, self.kernel.channels().max(g.channels()))?;
+        let mut stats: Option<CullStats> = None;
+        for (c, part) in split_by_span(self.kernel, &spans, nx)?.iter().enumerate() {
+            let (out, more) = ops::apply(part, &values.input_for(c, part)?, policy)?;
+            output.extend_from(&out)?;
+            match stats.as_mut() {
+                Some(total) => add_stats(total, &more),
+                None => stats = Some(more),
+            }
+        }
+        let stats = stats.ok_or_else(|| gilo_core::GiloError::InvalidArgument("the domain has no curve".into()))?;
+        output.meta.insert("cull".into(), stats.to_json(policy));
+        let t1 = Instant::now();
+        let (width, height) = self.size;
+        let options = solve_options(self.domain, width, height, output.len(), &self.settings)?;
+        let mut image = render_mixture(&output, &options)?;
+        if let Some(unit) = &self.unit {
+            normalise(&mut image, unit);
+        }
+        let seconds = (t1.duration_since(t0).as_secs_f64(), t1.elapsed().as_secs_f64());
+        Ok(Solution { image, output, stats, seconds })
+    }
+}
+
+/// Divides every channel of `image` by `max(unit, MIN_UNIT_RESPONSE)` at the pixels `unit`
+/// covers (the interior; the rest of `image` is 0).
+pub(crate) fn normalise(image: &mut Image, unit: &Image) {
+    let c = image.channels;
+    for (px, &m) in image.data.chunks_mut(c).zip(&unit.data) {
+        if m != 0.0 {
+            let scale = 1.0 / m.max(MIN_UNIT_RESPONSE);
+            px.iter_mut().for_each(|v| *v *= scale);
+        }
+    }
+}
+
+/// Unit boundary values, `g ≡ 1` on every curve, as the 1D mixture `gilo poisson solve` would
+/// fit from a CSV of ones ([`fit_samples_adaptive`]).
+pub fn unit_values(domain: &Domain) -> Result<Mixture> {
+    let samples: Vec<(f64, f64)> = (0..UNIT_SAMPLES).map(|k| ((k as f64 + 0.5) / UNIT_SAMPLES as f64, 1.0)).collect();
+    fit_samples_adaptive(&samples, &domain.z_spans())
+}
+
+/// One solve of `g` ([`Solver::solve`]); repeated solves at one size should build one [`Solver`],
+/// which computes the unit response once.
 pub fn solve(
     kernel: &Mixture,
     g: &Mixture,
     domain: &Domain,
-    (width, height): (u32, u32),
-    policy: &CullPolicy,
-    backend: Backend,
+    size: (u32, u32),
+    settings: &SolveSettings,
 ) -> Result<Solution> {
-    let spans = domain.z_spans();
-    let values = SpanValues::new(g, &spans)?;
-    let (nx, _) = kernel.kernel_split("the Poisson kernel")?;
-    let t0 = Instant::now();
-    let mut output = Mixture::new(nx, kernel.channels().max(g.channels()))?;
-    let mut stats: Option<CullStats> = None;
-    for (c, part) in split_by_span(kernel, &spans, nx)?.iter().enumerate() {
-        let (out, more) = ops::apply(part, &values.input_for(c, part)?, policy)?;
-        output.extend_from(&out)?;
-        match stats.as_mut() {
-            Some(total) => add_stats(total, &more),
-            None => stats = Some(more),
-        }
-    }
-    let stats = stats.ok_or_else(|| gilo_core::GiloError::InvalidArgument("the domain has no curve".into()))?;
-    output.meta.insert("cull".into(), stats.to_json(policy));
-    let t1 = Instant::now();
-    let options = solve_options(domain, width, height, output.len(), backend)?;
-    let image = render_mixture(&output, &options)?;
-    let seconds = (t1.duration_since(t0).as_secs_f64(), t1.elapsed().as_secs_f64());
-    Ok(Solution { image, output, stats, seconds })
+    Solver::new(kernel, domain, size, settings)?.solve(g)
 }
 
 /// Adds the counts and dropped masses of `more` to `total`.

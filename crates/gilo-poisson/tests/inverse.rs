@@ -1,10 +1,10 @@
 //! The inverse problem: the closed-form gradient against finite differences, and recovery of
 //! boundary values from a target produced by the (independent) forward solve.
 
-use gilo_core::{CullPolicy, Mixture, synthetic::Rng};
+use gilo_core::{Mixture, synthetic::Rng};
 use gilo_poisson::Domain;
 use gilo_poisson::inverse::{InverseOptions, InverseProblem, solve_inverse};
-use gilo_poisson::solve::solve;
+use gilo_poisson::solve::{SolveSettings, solve};
 use gilo_raster::render::Backend;
 
 /// A ring kernel on the disk: boundary parameter z maps to lobes near radius 0.75 at angle 2πz.
@@ -39,7 +39,7 @@ fn boundary(spec: &[(f64, f64, f64)]) -> Mixture {
 #[test]
 fn inverse_gradient_matches_finite_differences() {
     let (kernel, domain) = (ring_kernel(), Domain::builtin("disk").unwrap());
-    let target = solve(&kernel, &boundary(&[(1.0, 0.3, 0.08)]), &domain, (32, 32), &CullPolicy::NONE, Backend::Cpu)
+    let target = solve(&kernel, &boundary(&[(1.0, 0.3, 0.08)]), &domain, (32, 32), &SolveSettings::exact(Backend::Cpu))
         .unwrap()
         .image;
     let k = 3;
@@ -69,7 +69,7 @@ fn inverse_gradient_matches_finite_differences() {
 fn inverse_recovers_boundary_values_from_a_target_solution() {
     let (kernel, domain) = (ring_kernel(), Domain::builtin("disk").unwrap());
     let truth = boundary(&[(1.0, 0.25, 0.06), (-0.5, 0.6, 0.05), (0.7, 0.97, 0.04)]);
-    let target = solve(&kernel, &truth, &domain, (48, 48), &CullPolicy::NONE, Backend::Cpu).unwrap().image;
+    let target = solve(&kernel, &truth, &domain, (48, 48), &SolveSettings::exact(Backend::Cpu)).unwrap().image;
     let mut previous = f64::INFINITY;
     for iterations in [0, 60] {
         let start = std::time::Instant::now();
@@ -78,7 +78,7 @@ fn inverse_recovers_boundary_values_from_a_target_solution() {
                 .unwrap();
         let seconds = start.elapsed().as_secs_f64();
         assert_eq!(history.len(), iterations + 1);
-        let got = solve(&kernel, &g, &domain, (48, 48), &CullPolicy::NONE, Backend::Cpu).unwrap().image;
+        let got = solve(&kernel, &g, &domain, (48, 48), &SolveSettings::exact(Backend::Cpu)).unwrap().image;
         let rel = gilo_image::metrics::rel_l2(&got, &target, None).unwrap();
         println!("inverse: rel L2 of u {rel:.4} after {iterations} Adam iterations in {seconds:.2} s");
         assert!(rel < 0.06, "u matches the target: {rel}");

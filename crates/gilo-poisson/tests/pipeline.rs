@@ -9,7 +9,7 @@ use gilo_image::Image;
 use gilo_poisson::boundary::{SpanValues, held_out_cases, lobes_1d};
 use gilo_poisson::domain::ZSpan;
 use gilo_poisson::kernel::{fit_config, fit_kernel, kernel_domain};
-use gilo_poisson::solve::solve;
+use gilo_poisson::solve::{DEFAULT_BUDGET, SolveSettings, solve};
 use gilo_poisson::{Domain, WosOptions, disk, wos};
 use gilo_raster::render::Backend;
 use std::sync::atomic::AtomicBool;
@@ -36,16 +36,23 @@ fn disk_pipeline_against_the_closed_form() {
     assert_eq!((kernel.dim(), kernel.out_dim(), kernel.len()), (3, Some(2), 300));
     assert_eq!(kernel_domain(&kernel).unwrap().bbox(), domain.bbox());
     let cases = held_out_cases().unwrap();
-    let none = CullPolicy::NONE;
+    let exact = SolveSettings::exact(Backend::Cpu);
+    // Culled pairs and the rasteriser's default budget: both must leave the error where it was.
+    let fast = SolveSettings {
+        cull: CullPolicy { mass_eps: Some(1e-6), sigma_k: None },
+        budget: Some(DEFAULT_BUDGET),
+        ..exact
+    };
     for (name, g) in &cases {
-        let s = solve(&kernel, g, &domain, (N, N), &none, Backend::Cpu).unwrap();
+        let s = solve(&kernel, g, &domain, (N, N), &exact).unwrap();
         let err = disk_error(&s.image, g);
-        let culled =
-            solve(&kernel, g, &domain, (N, N), &CullPolicy { mass_eps: Some(1e-6), sigma_k: None }, Backend::Cpu)
-                .unwrap();
+        let raw = solve(&kernel, g, &domain, (N, N), &SolveSettings { normalise: false, ..exact }).unwrap();
+        let err_raw = disk_error(&raw.image, g);
+        let culled = solve(&kernel, g, &domain, (N, N), &fast).unwrap();
         let err_culled = disk_error(&culled.image, g);
         println!(
-            "{name}: rel L2 {err:.4} (culled {err_culled:.4}, kept {}/{}); kernel PSNR {:.2} dB; apply {:.2e} s, splat {:.2e} s",
+            "{name}: rel L2 {err:.4} (unnormalised {err_raw:.4}; culled with budget {err_culled:.4}, kept {}/{}); \
+             kernel PSNR {:.2} dB; apply {:.2e} s, splat {:.2e} s",
             culled.stats.pairs_kept, culled.stats.pairs_total, eval.psnr_db, s.seconds.0, s.seconds.1
         );
         assert!(err.is_finite() && err < 0.08, "{name}: rel L2 {err}");

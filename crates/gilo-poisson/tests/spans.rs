@@ -7,6 +7,7 @@ use gilo_poisson::boundary::{SpanValues, read_boundary};
 use gilo_poisson::domain::ZSpan;
 use gilo_poisson::harmonic::{self, Harmonic};
 use gilo_poisson::kernel::{fit_config, fit_kernel};
+use gilo_poisson::solve::SolveSettings;
 use gilo_poisson::{Curve, Domain, WosOptions, wos};
 use gilo_raster::render::Backend;
 use std::f64::consts::TAU;
@@ -71,9 +72,9 @@ fn a_constant_from_csv_is_constant_up_to_every_span_end() {
 
 /// A kernel fitted on the holed disk (32² reference of 48 bins × 1500 walks, 400 lobes, 1000
 /// iterations; about 15 s), solved at 32² from 1024-sample boundary values: the harmonic measure
-/// (g ≡ 1) is 1 within a few percent two reference pixels in from the boundary, and harmonic
-/// functions match their exact values about as well as Walk on Spheres with 256 walks on the
-/// same fitted g. Measured values are printed; the bounds sit above them with some margin.
+/// (g ≡ 1, the kernel unnormalised) is 1 within a few percent two reference pixels in from the
+/// boundary, and harmonic functions (normalised solves) match their exact values about as well as
+/// Walk on Spheres with 256 walks on the same fitted g. Measured values are printed; the bounds sit above them with some margin.
 #[test]
 fn holed_disk_kernel_solves_constant_and_harmonic_boundary_values() {
     let d = holed_disk();
@@ -87,7 +88,9 @@ fn holed_disk_kernel_solves_constant_and_harmonic_boundary_values() {
     let two_pixels = 2.0 * 2.0 / res as f64;
     let mask = d.interior(&d.grid(size, size).unwrap());
     for f in Harmonic::ALL {
-        let c = harmonic::check(&kernel, &d, f, (size, size), 1024, two_pixels, Backend::Cpu).unwrap();
+        // The unit response is checked unnormalised (normalised it is 1 by construction).
+        let settings = SolveSettings { normalise: f != Harmonic::One, ..SolveSettings::exact(Backend::Cpu) };
+        let c = harmonic::check(&kernel, &d, f, (size, size), 1024, two_pixels, &settings).unwrap();
         let g = f.boundary_values(&d, 1024).unwrap();
         let values = SpanValues::new(&g, &spans).unwrap();
         let mc = wos::solve(&d, &|z| values.eval(z), size, size, 256, 7).unwrap();

@@ -6,11 +6,11 @@
 //! An *evaluation* is one lobe evaluated at one pixel (`16` per tile row the kernel does not skip;
 //! 256 per (tile, lobe) pair on the GPU, which does not skip rows).
 
+use crate::Filter;
 use crate::cpu::SimdLevel;
 use crate::lobe::{self, pixel_weight};
 use crate::options::{Backend, RenderOptions};
 use crate::render::render_mixture_report;
-use crate::{Cutoff, Filter};
 use gilo_core::{Mixture, Result};
 use rayon::prelude::*;
 use serde_json::{Value, json};
@@ -55,8 +55,7 @@ pub fn bench_mixture_sigma(n: usize, seed: u64, smin: f64, smax: f64) -> Result<
 /// no binning (rows in parallel). Returns interleaved W×H×C.
 pub fn naive_render(mixture: &Mixture, opts: &RenderOptions) -> Result<Vec<f32>> {
     let frame = opts.frame()?;
-    let cutoff = Cutoff::from_tolerance(opts.tolerance)?;
-    let prepared = lobe::prepare(mixture, &frame, opts.filter, &cutoff, None)?;
+    let prepared = lobe::prepare(mixture, &frame, opts.filter, &opts.truncation(mixture)?, None)?;
     let (w, c) = (frame.width as usize, mixture.channels());
     let mut out = vec![0.0f32; frame.pixels() * c];
     out.par_chunks_mut(w * c).enumerate().for_each(|(j, row)| {

@@ -2,7 +2,8 @@
 //!
 //! A W×H×C image over a domain gets, at pixel centre `p`,
 //! `I(p) = Σ_k w_k N(p; μ_k, Σ_k + F) · s_k(p)` (F: the pixel filter's variance, s: the
-//! cutoff taper with a documented error bound, [`cutoff`]). Two backends share one meaning and
+//! cutoff taper with a documented error bound, [`cutoff`], per lobe or from one global L1
+//! budget, [`budget`]). Two backends share one meaning and
 //! the same per-lobe/per-pixel functions ([`lobe`], [`tiles`], [`exp`], mirrored in
 //! `shaders/common.wgsl`): the WGSL pipeline on wgpu ([`gpu`]) and a CPU rayon path ([`cpu`]),
 //! both running bin (count → prefix sum → emit → per-tile sort) then a per-tile gather in
@@ -11,6 +12,7 @@
 //! Entry points: [`render::render_mixture`], [`render::render_backward`], [`bench::summary`].
 
 pub mod bench;
+pub mod budget;
 pub mod cpu;
 pub mod cutoff;
 pub mod exp;
@@ -22,6 +24,7 @@ pub mod render;
 pub mod shaders;
 pub mod tiles;
 
+pub use budget::Truncation;
 pub use cutoff::Cutoff;
 /// The image, mask and pixel-grid types of the rasteriser's signatures (from gilo-image).
 pub use gilo_image::{Filter, Frame, Image, MaskImage};

@@ -11,6 +11,7 @@
 //! `1e-7·√κ·q` (≈ 0.5% for a point-sampled κ = 1e8 lobe; ≤ 1e-5 for κ ≤ 1e4). Means are
 //! rounded to f32 pixel coordinates (error ≤ 6e-8·|μ_px|).
 
+use crate::budget::Truncation;
 use crate::cutoff::Cutoff;
 use crate::exp::{exp_approx, fmax, fmin};
 use bytemuck::{Pod, Zeroable};
@@ -186,12 +187,13 @@ pub fn check_mixture(mixture: &Mixture, patch_ids: Option<&[u32]>) -> Result<()>
 }
 
 /// Prepares every lobe of a 2D mixture for `frame` (in parallel, order kept), dropping lobes
-/// whose support misses the frame. Errors name the first bad lobe.
+/// whose support misses the frame and lobes the truncation drops (the budget of
+/// [`crate::budget`]). Errors name the first bad lobe.
 pub fn prepare(
     mixture: &Mixture,
     frame: &Frame,
     filter: Filter,
-    cutoff: &Cutoff,
+    truncation: &Truncation,
     patch_ids: Option<&[u32]>,
 ) -> Result<Prepared> {
     check_mixture(mixture, patch_ids)?;
@@ -201,6 +203,7 @@ pub fn prepare(
     let out: Vec<std::result::Result<Option<RasterLobe>, Reject>> = (0..mixture.len())
         .into_par_iter()
         .map(|i| {
+            let Some(cutoff) = truncation.cutoff(i) else { return Ok(None) };
             let l = mixture.lobe(i);
             let id = patch_ids.map_or(0, |ids| ids[i]);
             prepare_lobe(l.weight, l.mean, l.cov, id, frame, filter, cutoff)

@@ -3,6 +3,7 @@
 //! [`crate::render`] (which picks a backend) and [`crate::gpu`] (which runs one), so neither
 //! imports the other's internals.
 
+use crate::budget::{self, Truncation};
 use crate::cpu::{self, SimdLevel};
 use crate::cutoff::{Cutoff, DEFAULT_TOLERANCE};
 use crate::lobe::{self, Prepared};
@@ -88,6 +89,10 @@ pub struct RenderOptions {
     pub filter: Filter,
     /// Relative mass tolerance τ of the per-lobe cutoff (see [`crate::cutoff`]).
     pub tolerance: f64,
+    /// A global relative L1 budget ε that replaces `tolerance` when set: per channel
+    /// `∫|f − f_ε| ≤ ε Σ_k|w_kc|`, with light, wide lobes cut harder or dropped (see
+    /// [`crate::budget`]). For renders, not for fitting: gradients ignore how τ_k moves with w.
+    pub budget: Option<f64>,
     /// Optional patch mask.
     pub mask: Option<PatchMask>,
     /// Chunking and SIMD knobs.
@@ -95,7 +100,8 @@ pub struct RenderOptions {
 }
 
 impl RenderOptions {
-    /// W×H over `domain` with the defaults: auto backend, point filter, τ = 1e-4, no mask.
+    /// W×H over `domain` with the defaults: auto backend, point filter, τ = 1e-4, no budget,
+    /// no mask.
     pub fn new(width: u32, height: u32, domain: [f64; 4]) -> Self {
         Self {
             width,
@@ -104,6 +110,7 @@ impl RenderOptions {
             backend: Backend::Auto,
             filter: Filter::Point,
             tolerance: DEFAULT_TOLERANCE,
+            budget: None,
             mask: None,
             tuning: Tuning::default(),
         }
@@ -113,15 +120,24 @@ impl RenderOptions {
     pub fn frame(&self) -> Result<Frame> {
         Frame::new(self.width, self.height, self.domain)
     }
+
+    /// How `mixture`'s lobes are truncated under these options: the budget's per-lobe cutoffs
+    /// when `budget` is set, else the uniform cutoff of `tolerance`.
+    pub fn truncation(&self, mixture: &Mixture) -> Result<Truncation> {
+        match self.budget {
+            Some(eps) => budget::allocate(mixture, &self.frame()?, self.filter, eps),
+            None => Cutoff::from_tolerance(self.tolerance).map(Truncation::Uniform),
+        }
+    }
 }
 
 /// A checked render request (shared by both backends).
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone)]
 pub(crate) struct Job<'a> {
     pub mixture: &'a Mixture,
     pub frame: Frame,
     pub filter: Filter,
-    pub cutoff: Cutoff,
+    pub truncation: Truncation,
     pub mask: Option<&'a PatchMask>,
     pub tuning: Tuning,
 }
@@ -129,8 +145,8 @@ pub(crate) struct Job<'a> {
 impl<'a> Job<'a> {
     pub(crate) fn new(mixture: &'a Mixture, opts: &'a RenderOptions) -> Result<Self> {
         let frame = opts.frame()?;
-        let cutoff = Cutoff::from_tolerance(opts.tolerance)?;
         lobe::check_mixture(mixture, opts.mask.as_ref().map(|m| m.patch_ids.as_slice()))?;
+        let truncation = opts.truncation(mixture)?;
         if let Some(m) = &opts.mask {
             if (m.mask.width, m.mask.height) != (opts.width, opts.height) {
                 return Err(GiloError::Dimension(format!(
@@ -142,12 +158,12 @@ impl<'a> Job<'a> {
                 return Err(GiloError::Dimension("mask has the wrong number of ids".into()));
             }
         }
-        Ok(Self { mixture, frame, filter: opts.filter, cutoff, mask: opts.mask.as_ref(), tuning: opts.tuning })
+        Ok(Self { mixture, frame, filter: opts.filter, truncation, mask: opts.mask.as_ref(), tuning: opts.tuning })
     }
 
     /// The lobes prepared for `frame` (the whole image or a band of it).
     pub fn prepare(&self, frame: &Frame) -> Result<Prepared> {
-        lobe::prepare(self.mixture, frame, self.filter, &self.cutoff, self.mask.map(|m| m.patch_ids.as_slice()))
+        lobe::prepare(self.mixture, frame, self.filter, &self.truncation, self.mask.map(|m| m.patch_ids.as_slice()))
     }
 
     /// The mask ids of rows `r0..r1`, if there is a mask.

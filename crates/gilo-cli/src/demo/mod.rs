@@ -2,7 +2,8 @@
 //! `report.html` (one section per pipeline, with images and plots) and `report.json`.
 //!
 //! * [`poisson`]: the disk and the star with the shipped kernels, against the closed form and a
-//!   WoS reference: images, errors, solve times, the WoS time for equal error, speed against error.
+//!   WoS reference: images, errors, solve times, the WoS time for equal error, speed against error;
+//!   then all four shipped kernels (with the occluder and the slit) on exact harmonic solutions.
 //! * [`spectral`]: the fitted fluorescent material against its measured matrix: ΔE00 under
 //!   several illuminants and a swatch image.
 //! * [`algebra`]: apply (with and without culling) and compose on the embedded operator data,
@@ -53,7 +54,7 @@ type Section = (&'static str, &'static str, fn(&DemoArgs, &Path, &mut HtmlPage) 
 
 /// The sections, in page order.
 const SECTIONS: [Section; 3] = [
-    ("poisson", "Poisson: disk and star", poisson::section),
+    ("poisson", "Poisson: four domains", poisson::section),
     ("spectral", "spectral: fluorescent material", spectral::section),
     ("algebra", "operator algebra", algebra::section),
 ];

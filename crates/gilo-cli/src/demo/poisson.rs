@@ -1,6 +1,7 @@
 //! The Poisson section: the shipped disk and star kernels on boundary values they were not
 //! fitted to, against the closed form (disk) and a WoS reference (star), with WoS itself timed
-//! at 1, 4 and 16 walks per pixel in the same run.
+//! at 1, 4 and 16 walks per pixel in the same run; then every shipped kernel (disk, star,
+//! occluder, open curve) on exact harmonic solutions, which need no reference solve.
 
 use super::DemoArgs;
 use crate::poisson_demo::{DOMAINS, kernel};
@@ -16,22 +17,31 @@ fn range(values: impl Iterator<Item = f64>, fmt: impl Fn(f64) -> String) -> Stri
     if lo == hi { fmt(lo) } else { format!("{} – {}", fmt(lo), fmt(hi)) }
 }
 
-/// Solves both domains and adds the section.
+/// The domains whose unseen boundary values are checked against a reference solve (the others
+/// get the exact harmonic solutions only, which keeps the section short).
+const REFERENCE_DOMAINS: [&str; 2] = ["disk", "star"];
+
+/// Solves every domain and adds the section.
 pub(super) fn section(a: &DemoArgs, out: &Path, page: &mut HtmlPage) -> Result<Value, GiloError> {
     let config = DemoConfig {
         size: a.size,
         reference_walks: a.reference_walks,
         wos_walks: vec![1, 4, 16],
         timing_sizes: Vec::new(),
-        steps: vec![Step::Accuracy],
+        steps: vec![Step::Accuracy, Step::Harmonic],
     };
     let mut runs: Vec<(DomainRun, Vec<CaseResult>)> = Vec::new();
+    let mut exact_only: Vec<DomainRun> = Vec::new();
     for (name, bytes, _) in DOMAINS {
         let run = DomainRun::new(name, kernel(name, bytes, None, out)?, &config, out)?;
-        let cases = run.accuracy()?;
-        runs.push((run, cases));
+        if REFERENCE_DOMAINS.contains(&name) {
+            let cases = run.accuracy()?;
+            runs.push((run, cases));
+        } else {
+            exact_only.push(run);
+        }
     }
-    page.heading("Poisson: Dirichlet problems on a disk and a star (paper §5.1)");
+    page.heading("Poisson: Dirichlet problems on a disk, a star, an occluder and a slit (paper §5.1, Fig. 10)");
     page.paragraph(&format!(
         "A 3D Gaussian mixture K(x, z) is the Poisson kernel of the domain; u = K[g] for boundary values g (1D \
          mixtures over arc length) is one closed-form apply and a splat. The three boundary conditions were not \
@@ -61,5 +71,10 @@ pub(super) fn section(a: &DemoArgs, out: &Path, page: &mut HtmlPage) -> Result<V
         run.accuracy_section(cases, page);
         report.insert(run.name().into(), serde_json::to_value(cases).map_err(|e| GiloError::Format(e.to_string()))?);
     }
+    let mut harmonic = Map::new();
+    for run in runs.iter().map(|(run, _)| run).chain(&exact_only) {
+        harmonic.insert(run.name().into(), run.step(Step::Harmonic, page)?);
+    }
+    report.insert("harmonic".into(), Value::Object(harmonic));
     Ok(Value::Object(report))
 }

@@ -3,6 +3,7 @@
 use super::{DomainRun, pct, random_input};
 use crate::boundary::SpanValues;
 use crate::disk;
+use crate::solve::{DEFAULT_BUDGET, SolveSettings};
 use gilo_core::{CullPolicy, Result};
 use gilo_image::{Image, metrics};
 use gilo_raster::gpu::{Availability, context};
@@ -11,17 +12,25 @@ use gilo_report::{HtmlPage, median_seconds};
 use serde_json::{Value, json};
 
 impl DomainRun<'_> {
-    /// Pairs kept, change and solve time of each culling policy for 500 input lobes; on the
-    /// disk also the MSE change against the closed form.
+    /// Pairs kept, change and solve time of each culling policy and rasteriser budget for 500
+    /// input lobes; on the disk also the MSE change against the closed form.
     pub(super) fn culling(&self, page: &mut HtmlPage) -> Result<Value> {
         let size = self.config.size;
         let g = random_input(500, 5)?;
         let mask = self.mask(size)?;
-        let policies: [(&str, CullPolicy); 4] = [
-            ("none", CullPolicy::NONE),
-            ("mass ≤ 1e-6", CullPolicy { mass_eps: Some(1e-6), sigma_k: None }),
-            ("mass ≤ 1e-4", CullPolicy { mass_eps: Some(1e-4), sigma_k: None }),
-            ("3σ overlap", CullPolicy { mass_eps: None, sigma_k: Some(3.0) }),
+        let mass = |eps: f64| CullPolicy { mass_eps: Some(eps), sigma_k: None };
+        let cpu = |cull: CullPolicy, budget: Option<f64>| SolveSettings {
+            cull,
+            budget,
+            ..SolveSettings::exact(Backend::Cpu)
+        };
+        let policies: [(&str, SolveSettings); 6] = [
+            ("none", SolveSettings::exact(Backend::Cpu)),
+            ("mass ≤ 1e-6", cpu(mass(1e-6), None)),
+            ("mass ≤ 1e-4", cpu(mass(1e-4), None)),
+            ("3σ overlap", cpu(CullPolicy { mass_eps: None, sigma_k: Some(3.0) }, None)),
+            ("mass ≤ 1e-6, budget 1e-3", cpu(mass(1e-6), Some(1e-3))),
+            ("mass ≤ 1e-6, budget 1e-2", cpu(mass(1e-6), Some(1e-2))),
         ];
         let exact = if self.is_disk() {
             // 500 narrow lobes: tabulate g finely rather than adapt a quadrature per pixel.
@@ -33,8 +42,9 @@ impl DomainRun<'_> {
         };
         let mut base: Option<(Image, f64, f64)> = None;
         let (mut rows, mut out) = (Vec::new(), Vec::new());
-        for (name, policy) in &policies {
-            let (s, t) = median_seconds(3, || self.solve(&g, size, policy, Backend::Cpu))?;
+        for (name, settings) in &policies {
+            let solver = self.solver(size, settings)?;
+            let (s, t) = median_seconds(3, || solver.solve(&g))?;
             let mse = match &exact {
                 Some(e) => metrics::rel_l2(&s.image, e, Some(&mask))?.powi(2),
                 None => f64::NAN,
@@ -53,9 +63,10 @@ impl DomainRun<'_> {
             ]);
             out.push(json!({"policy": name, "kept_fraction": kept, "rel_l2_vs_unculled": change,
                 "relative_mse_change_vs_closed_form": if mse.is_finite() { json!(mse_change) } else { Value::Null },
-                "seconds": t, "speedup": b_t / t, "dropped_mass_bound": s.stats.dropped_mass_bound}));
+                "seconds": t, "apply_seconds": s.seconds.0, "splat_seconds": s.seconds.1, "speedup": b_t / t,
+                "dropped_mass_bound": s.stats.dropped_mass_bound, "budget": settings.budget}));
         }
-        page.subheading(&format!("{}: culling, 500 input lobes ({size}²)", self.name));
+        page.subheading(&format!("{}: culling and rasteriser budget, 500 input lobes ({size}²)", self.name));
         page.table(
             &["policy", "pairs kept", "rel L2 vs unculled", "MSE change (closed form)", "solve", "speed-up"],
             &rows,
@@ -63,12 +74,15 @@ impl DomainRun<'_> {
         Ok(json!(out))
     }
 
-    /// Solve times for 1/10/100/500 input lobes at the timing sizes, CPU and wgpu. CPU runs are
+    /// Solve times for 1/10/100/500 input lobes at the timing sizes: CPU with every footprint
+    /// whole, CPU and wgpu with the default rasteriser budget. CPU runs are
     /// medians of 3 up to 256², single runs above. On a software adapter (lavapipe), a case whose
     /// CPU time exceeds 1 s is not run: its cell gives the estimate from the lavapipe/CPU ratio
     /// measured at that size, so the demo stays within its time budget.
     pub(super) fn timings(&self, page: &mut HtmlPage) -> Result<Value> {
-        let policy = CullPolicy { mass_eps: Some(1e-6), sigma_k: None };
+        let cull = CullPolicy { mass_eps: Some(1e-6), sigma_k: None };
+        let settings =
+            |budget: Option<f64>, backend: Backend| SolveSettings { cull, budget, ..SolveSettings::exact(backend) };
         let adapter = match context() {
             Availability::Ready(ctx) => Some((ctx.info.name.clone(), ctx.is_software())),
             Availability::Unavailable(why) => {
@@ -79,31 +93,38 @@ impl DomainRun<'_> {
         let (mut rows, mut out) = (Vec::new(), Vec::new());
         for &size in &self.config.timing_sizes {
             let mut gpu_ratio: Option<f64> = None;
+            let budget = Some(DEFAULT_BUDGET);
+            let plain = self.solver(size, &settings(None, Backend::Cpu))?;
+            let budgeted = self.solver(size, &settings(budget, Backend::Cpu))?;
             for n in [1usize, 10, 100, 500] {
                 let g = random_input(n, 9)?;
                 let runs = if size <= 256 { 3 } else { 1 };
-                let (s, t_cpu) = median_seconds(runs, || self.solve(&g, size, &policy, Backend::Cpu))?;
+                let (s, t_cpu) = median_seconds(runs, || plain.solve(&g))?;
+                let (_, t_budget) = median_seconds(runs, || budgeted.solve(&g))?;
                 let mut row = vec![
                     n.to_string(),
                     format!("{size}²"),
                     s.output.len().to_string(),
                     format!("{:.2} ms", 1e3 * t_cpu),
+                    format!("{:.2} ms ({:.1}×)", 1e3 * t_budget, t_cpu / t_budget),
                 ];
                 let mut t_gpu = None;
                 match &adapter {
                     None => row.push("no adapter".into()),
-                    Some((_, true)) if t_cpu > 1.0 => row.push(gpu_ratio.map_or("skipped".into(), |r| {
-                        format!("skipped (≈{:.0} s at the measured {r:.0}× of CPU)", r * t_cpu)
+                    Some((_, true)) if t_budget > 1.0 => row.push(gpu_ratio.map_or("skipped".into(), |r| {
+                        format!("skipped (≈{:.0} s at the measured {r:.0}× of CPU)", r * t_budget)
                     })),
                     Some(_) => {
-                        let (_, t) = median_seconds(1, || self.solve(&g, size, &policy, Backend::Gpu))?;
-                        gpu_ratio = Some(t / t_cpu);
+                        let gpu = self.solver(size, &settings(budget, Backend::Gpu))?;
+                        let (_, t) = median_seconds(1, || gpu.solve(&g))?;
+                        gpu_ratio = Some(t / t_budget);
                         t_gpu = Some(t);
                         row.push(format!("{:.2} ms", 1e3 * t));
                     }
                 }
                 out.push(json!({"input_lobes": n, "size": size, "output_lobes": s.output.len(),
-                    "cpu_seconds": t_cpu, "apply_seconds": s.seconds.0, "gpu_seconds": t_gpu}));
+                    "cpu_seconds": t_cpu, "cpu_budget_seconds": t_budget, "budget": DEFAULT_BUDGET,
+                    "apply_seconds": s.seconds.0, "gpu_budget_seconds": t_gpu}));
                 rows.push(row);
             }
         }
@@ -111,7 +132,17 @@ impl DomainRun<'_> {
             .as_ref()
             .map_or("none".to_string(), |(n, sw)| format!("{n}{}", if *sw { ", software" } else { "" }));
         page.subheading(&format!("{}: solve time (apply + splat, mass culling 1e-6)", self.name));
-        page.table(&["input lobes", "size", "output lobes", "CPU", &format!("wgpu ({adapter_name})")], &rows);
+        page.table(
+            &[
+                "input lobes",
+                "size",
+                "output lobes",
+                "CPU",
+                &format!("CPU, budget {DEFAULT_BUDGET:e}"),
+                &format!("wgpu ({adapter_name}), budget {DEFAULT_BUDGET:e}"),
+            ],
+            &rows,
+        );
         Ok(json!({"adapter": adapter_name, "rows": out}))
     }
 }

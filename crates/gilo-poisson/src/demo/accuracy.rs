@@ -2,8 +2,9 @@
 
 use super::{DomainRun, pct};
 use crate::boundary::{SpanValues, held_out_cases, spike_cases};
+use crate::solve::SolveSettings;
 use crate::{disk, wos};
-use gilo_core::{CullPolicy, GiloError, Result};
+use gilo_core::{GiloError, Result};
 use gilo_image::{Image, metrics};
 use gilo_raster::render::Backend;
 use gilo_report::plot::{Series, speed_against_error};
@@ -68,7 +69,7 @@ impl DomainRun<'_> {
         let mut out = Vec::new();
         for (k, (case, g)) in held_out_cases()?.into_iter().enumerate() {
             let r = self.reference(&g, size, &mask)?;
-            let (ours, t_ours) = median_seconds(5, || self.solve(&g, size, &CullPolicy::NONE, Backend::Cpu))?;
+            let (ours, t_ours) = median_seconds(5, || self.solve(&g, size, &SolveSettings::exact(Backend::Cpu)))?;
             let err = metrics::rel_l2(&ours.image, &r.image, Some(&mask))?;
             let values = SpanValues::new(&g, &self.domain.z_spans())?;
             let f = |z: f64| values.eval(z);
@@ -200,7 +201,7 @@ impl DomainRun<'_> {
             let values = SpanValues::new(&g, &self.domain.z_spans())?;
             for size in sizes {
                 let exact = disk::closed_form_image(&|z: f64| values.eval(z), size, size)?;
-                let ours = self.solve(&g, size, &CullPolicy::NONE, Backend::Cpu)?;
+                let ours = self.solve(&g, size, &SolveSettings::exact(Backend::Cpu))?;
                 let err = disk::rel_l2_within(&ours.image, &exact, 0.95)?;
                 row.push(pct(err));
                 out.push(json!({"case": case, "size": size, "rel_l2": err}));

@@ -5,7 +5,8 @@ use crate::baselines::VertexBaseline;
 use crate::baselines::gauss1d::Gaussians1d;
 use crate::baselines::haar::HaarTopK;
 use crate::boundary::{SpanValues, held_out_cases};
-use gilo_core::{CullPolicy, Result};
+use crate::solve::SolveSettings;
+use gilo_core::Result;
 use gilo_image::metrics;
 use gilo_raster::render::Backend;
 use gilo_report::HtmlPage;
@@ -32,7 +33,7 @@ impl DomainRun<'_> {
             let r = self.reference(g, res, &mask)?;
             let values = SpanValues::new(g, &self.domain.z_spans())?;
             let f = |z: f64| values.eval(z);
-            let ours = self.solve(g, res, &CullPolicy::NONE, Backend::Cpu)?;
+            let ours = self.solve(g, res, &SolveSettings::exact(Backend::Cpu))?;
             errors[0].2.push(metrics::rel_l2(&ours.image, &r.image, Some(&mask))?);
             errors[1].2.push(metrics::rel_l2(&haar.solve(&f), &r.image, Some(&mask))?);
             errors[2].2.push(metrics::rel_l2(&gauss.solve(&f), &r.image, Some(&mask))?);

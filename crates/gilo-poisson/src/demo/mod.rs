@@ -10,7 +10,9 @@
 //!   quadrature). Images: ours, WoS at the fewest walks, the reference, both error maps.
 //! * [`Step::Spikes`] (disk only): narrow spikes at the axes and across the wrap, at the demo
 //!   size and twice it, against the closed form.
-//! * [`Step::Culling`]: the culling ablation for 500 input lobes.
+//! * [`Step::Harmonic`]: exact harmonic solutions (x² − y², Re (x+iy)³, eˣ cos y), noise-free,
+//!   with the worst pixel beside the rel L2.
+//! * [`Step::Culling`]: the culling and rasteriser-budget ablation for 500 input lobes.
 //! * [`Step::Timings`]: solve times for 1/10/100/500 input lobes on the CPU and wgpu.
 //! * [`Step::Baselines`]: the fixed-basis baselines at the kernel's float count.
 //!
@@ -19,16 +21,16 @@
 mod ablation;
 mod accuracy;
 mod baselines;
+mod harmonic;
 
 pub use accuracy::{CaseResult, WosPoint};
 
 use crate::boundary::SpanValues;
-use crate::solve::{Solution, solve};
+use crate::solve::{Solution, SolveSettings, Solver};
 use crate::{Domain, disk, wos};
 use gilo_core::synthetic::Rng;
-use gilo_core::{CullPolicy, GiloError, Mixture, Result};
+use gilo_core::{GiloError, Mixture, Result};
 use gilo_image::{Image, metrics};
-use gilo_raster::render::Backend;
 use gilo_report::HtmlPage;
 use serde_json::{Map, Value};
 use std::path::{Path, PathBuf};
@@ -40,6 +42,8 @@ pub enum Step {
     Accuracy,
     /// Narrow spikes against the closed form (disk only; skipped elsewhere).
     Spikes,
+    /// Exact harmonic solutions, noise-free references on any domain.
+    Harmonic,
     /// The culling ablation for 500 input lobes.
     Culling,
     /// Solve times for 1/10/100/500 input lobes at the timing sizes.
@@ -50,13 +54,15 @@ pub enum Step {
 
 impl Step {
     /// Every step, in the order of the full report.
-    pub const ALL: [Step; 5] = [Step::Accuracy, Step::Spikes, Step::Culling, Step::Timings, Step::Baselines];
+    pub const ALL: [Step; 6] =
+        [Step::Accuracy, Step::Spikes, Step::Harmonic, Step::Culling, Step::Timings, Step::Baselines];
 
     /// The step's key in the JSON report.
     pub fn key(self) -> &'static str {
         match self {
             Step::Accuracy => "accuracy",
             Step::Spikes => "spikes",
+            Step::Harmonic => "harmonic",
             Step::Culling => "culling",
             Step::Timings => "timings",
             Step::Baselines => "baselines",
@@ -150,6 +156,7 @@ impl<'a> DomainRun<'a> {
             }
             Step::Spikes if self.is_disk() => self.spikes(page),
             Step::Spikes => Ok(Value::Null),
+            Step::Harmonic => self.harmonic(page),
             Step::Culling => self.culling(page),
             Step::Timings => self.timings(page),
             Step::Baselines => self.baselines(page),
@@ -161,8 +168,13 @@ impl<'a> DomainRun<'a> {
     }
 
     /// The closed-form solve of `g` at size² pixels.
-    fn solve(&self, g: &Mixture, size: u32, policy: &CullPolicy, backend: Backend) -> Result<Solution> {
-        solve(&self.kernel, g, &self.domain, (size, size), policy, backend)
+    fn solve(&self, g: &Mixture, size: u32, settings: &SolveSettings) -> Result<Solution> {
+        self.solver(size, settings)?.solve(g)
+    }
+
+    /// A solver at size² pixels, for repeated (timed) solves: its unit response is made once.
+    fn solver(&self, size: u32, settings: &SolveSettings) -> Result<Solver<'_>> {
+        Solver::new(&self.kernel, &self.domain, (size, size), settings)
     }
 
     /// Writes `image` as `<name>/<file>`, colour-mapped over `[lo, hi]`, and returns that path,
