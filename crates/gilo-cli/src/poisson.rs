@@ -4,14 +4,14 @@ use crate::args::parse_size;
 use clap::{Args, Subcommand};
 use gilo_core::io::Shard;
 use gilo_core::io::{read_mixture, write_mixture};
-use gilo_core::{CullPolicy, GiloError};
+use gilo_core::{CullPolicy, GiloError, Mixture};
 use gilo_fit::fit::{Budget, FitConfig, Objective, checkpoint_path};
 use gilo_image::Filter;
 use gilo_poisson::boundary::{SpanValues, read_boundary};
 use gilo_poisson::harmonic::{self, Harmonic};
 use gilo_poisson::kernel::{DISK_RECIPE, finish_kernel, fit_config, kernel_domain, kernel_slicer};
 use gilo_poisson::reference::{ReferenceSpec, harmonic_measure_part};
-use gilo_poisson::solve::{DEFAULT_BUDGET, SolveSettings, solve};
+use gilo_poisson::solve::{DEFAULT_BUDGET, SolveSettings, Solver};
 use gilo_poisson::wos::WosOptions;
 use gilo_poisson::{Domain, ReferenceVolume, wos};
 use gilo_raster::Backend;
@@ -109,7 +109,8 @@ pub struct FitArgs {
     gaussians: Option<usize>,
     /// Grow the kernel until its own relative L2 error, beyond the reference's Monte Carlo
     /// noise, falls to this: the fit stops when its error against the slices reaches
-    /// √(E² + noise²) (both are printed).
+    /// √(E² + noise²) (both are printed). The finished kernel is then solved on exact harmonic
+    /// solutions it never saw (`unseen_rel_l2`), with a warning when those miss E.
     #[arg(long)]
     target_rel_l2: Option<f64>,
     /// Lobe cap for --target-rel-l2.
@@ -276,6 +277,18 @@ fn reference(a: ReferenceArgs) -> Result<(), GiloError> {
     Ok(())
 }
 
+/// The kernel's largest interior rel L2 on exact harmonic solutions (x² − y², Re (x+iy)³, eˣ cos y:
+/// boundary values no fit sees), normalised solves at 128², or the reference's size if larger.
+fn unseen_error(kernel: &Mixture, domain: &Domain, reference_res: u32, backend: Backend) -> Result<f64, GiloError> {
+    let res = reference_res.max(128);
+    let settings = SolveSettings::exact(backend);
+    let mut worst = 0.0f64;
+    for f in Harmonic::ALL.into_iter().filter(|f| *f != Harmonic::One) {
+        worst = worst.max(harmonic::check(kernel, domain, f, (res, res), 1024, 0.05, &settings)?.all.rel_l2);
+    }
+    Ok(worst)
+}
+
 /// Runs one `gilo poisson` subcommand.
 pub fn run(cmd: PoissonCommand) -> Result<(), GiloError> {
     match cmd {
@@ -307,9 +320,21 @@ pub fn run(cmd: PoissonCommand) -> Result<(), GiloError> {
             let (kernel, eval) = finish_kernel(&fitter, &domain, &reference)?;
             write_mixture(&a.output, &kernel)?;
             let _ = std::fs::remove_file(checkpoint_path(&a.output));
+            let unseen = unseen_error(&kernel, &domain, reference.width, a.backend)?;
+            if let Some(target) = a.target_rel_l2
+                && unseen > target
+            {
+                tracing::warn!(
+                    target,
+                    unseen,
+                    noise,
+                    "the kernel meets its slice target, but not the target on boundary values it never saw \
+                     (exact harmonic solutions); more lobes, or a finer or less noisy reference, are needed"
+                );
+            }
             println!(
                 "{}",
-                json!({"lobes": kernel.len(), "psnr_db": eval.psnr_db, "rel_l2": eval.rel_l2,
+                json!({"lobes": kernel.len(), "psnr_db": eval.psnr_db, "rel_l2": eval.rel_l2, "unseen_rel_l2": unseen,
                        "reference_noise_rel_l2": noise, "seconds": seconds})
             );
         }
@@ -323,12 +348,15 @@ pub fn run(cmd: PoissonCommand) -> Result<(), GiloError> {
                 backend: a.backend,
                 normalise: !a.no_normalise,
             };
-            let s = solve(&kernel, &g, &domain, parse_size(&a.size)?, &settings)?;
+            let solver = Solver::new(&kernel, &domain, parse_size(&a.size)?, &settings)?;
+            let s = solver.solve(&g)?;
             write_with_preview(&s.image, &a.output)?;
+            let unit_seconds = solver.unit_response().map(|(_, t)| t);
             println!(
                 "{}",
                 json!({"output_lobes": s.output.len(), "cull": s.stats.to_json(&settings.cull), "budget": settings.budget,
-                       "seconds_apply": s.seconds.0, "seconds_splat": s.seconds.1})
+                       "seconds_apply": s.seconds.0, "seconds_splat": s.seconds.1,
+                       "seconds_unit_response_once": unit_seconds})
             );
         }
         PoissonCommand::Wos(a) => {

@@ -43,6 +43,12 @@ fn every_poisson_subcommand_runs_end_to_end() {
     );
     let lobes = g["lobes"].as_u64().unwrap();
     assert!((16..=48).contains(&lobes), "{lobes}");
+    // Both report their error on exact harmonic solutions they never saw (a coarse, noisy
+    // reference: far above 2%, but finite and below the useless level of 1).
+    for fit in [&f, &g] {
+        let unseen = fit["unseen_rel_l2"].as_f64().unwrap();
+        assert!(unseen.is_finite() && unseen > 0.0 && unseen < 1.0, "{fit}");
+    }
 
     let boundary = path(&d, "g.json");
     std::fs::write(&boundary, BOUNDARY).unwrap();
@@ -137,10 +143,10 @@ fn shipped_disk_kernel_meets_the_two_percent_target() {
 /// Per domain: bounds beyond 0.05 of the boundary and over the whole interior for the normalised
 /// solve (`u = K[g] / K[1]`, the default), each a little above what was measured, and for the
 /// kernel's own unit response `K[1]` (unnormalised, f ≡ 1), which guards the fit itself.
-/// Normalised, measured: disk 0.3–1.1% over the interior, occluder 0.4–1.3% (both within the
-/// issue's 2%), star 0.4–2.9% (1.1–2.7% beyond the inset), open-curve 1.8–4.7% (its Re (x+iy)³
-/// error lies away from the rim: 5.5% beyond the inset). Unnormalised the same kernels read
-/// 1.7–2.8%, 5.9–14.6%, 2.4–3.6% and 2.6–5.4%.
+/// Normalised, measured: disk 0.3–1.1% over the interior, occluder 0.4–1.3%, open-curve
+/// 0.4–1.8% (its kernel fitted with two-faced slits), all within the 2%; star 0.4–2.9%
+/// (1.1–2.7% beyond the inset), which is not. Unnormalised the same kernels read 1.7–2.8%,
+/// 5.9–14.6%, 2.4–3.6% and 2.9–3.3%.
 #[test]
 fn shipped_kernels_against_exact_harmonic_solutions() {
     // (domain, normalised inset bound, normalised interior bound, unit-response inset, interior)
@@ -148,7 +154,7 @@ fn shipped_kernels_against_exact_harmonic_solutions() {
         ("disk", 0.02, 0.02, 0.02, 0.04),
         ("star", 0.03, 0.035, 0.04, 0.16),
         ("occluder", 0.02, 0.02, 0.025, 0.045),
-        ("open-curve", 0.06, 0.055, 0.065, 0.065),
+        ("open-curve", 0.02, 0.02, 0.025, 0.04),
     ];
     for (name, inset_bound, all_bound, unit_inset, unit_all) in cases {
         let file = Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("data/poisson_{name}_kernel.safetensors"));
@@ -197,7 +203,8 @@ fn demo_writes_a_complete_report() {
     for domain in ["disk", "star", "occluder", "open-curve"] {
         let r = &report[domain];
         let accuracy = r["accuracy"].as_array().unwrap();
-        assert_eq!(accuracy.len(), 3);
+        // The slit's two faces get a case of their own.
+        assert_eq!(accuracy.len(), if domain == "open-curve" { 4 } else { 3 });
         for case in accuracy {
             let err = case["rel_l2"].as_f64().unwrap();
             assert!(err.is_finite() && err < 0.5, "{domain}: {case}");

@@ -235,6 +235,23 @@ pub fn held_out_cases() -> Result<Vec<(&'static str, Mixture)>> {
     ])
 }
 
+/// On a domain with slits, one more held-out case per slit: opposite values on its two faces
+/// (+0.5 and −0.5 lobes, σ a sixth of a face, at the middle of each face), so u jumps across it.
+pub fn slit_face_cases(domain: &crate::domain::Domain) -> Result<Vec<(&'static str, Mixture)>> {
+    let spans = domain.z_spans();
+    domain
+        .curves()
+        .iter()
+        .zip(&spans)
+        .filter(|(curve, _)| !curve.closed)
+        .map(|(_, span)| {
+            let face = 0.5 * span.period();
+            let spec = [(0.5, span.lo + 0.5 * face, face / 6.0), (-0.5, span.lo + 1.5 * face, face / 6.0)];
+            Ok(("opposite slit faces", lobes_1d(&spec)?))
+        })
+        .collect()
+}
+
 /// Narrow spikes (weight 0.3, σ = 0.025) at the four axes and across the wrap, also never used in
 /// fitting: on the disk the axes are where a grid's pixel centres come closest to the boundary,
 /// and so where a kernel fitted on that grid errs most.

@@ -5,15 +5,20 @@
 //! open. The **interior** is the even–odd interior of the closed curves: a point is inside when a
 //! ray from it crosses the closed curves an odd number of times, so a closed curve inside another
 //! is a hole (an internal occluder). Open curves are slits: they bound the domain (walks stop on
-//! them, with values `g(z)` on them) but do not change which points are inside.
+//! them, with values `g(z)` on them) but do not change which points are inside. A slit has two
+//! faces, and each face has its own values.
 //!
 //! # Boundary parameter
-//! `z ∈ [0, 1)` is the arc length over all curves in file order (the closing segment of a closed
-//! curve included), divided by the total length `L`: curve `c` covers
+//! `z ∈ [0, 1)` is the arc length over all curves in file order, divided by the total length
+//! `L`. A closed curve is walked once, its closing segment included (`L_c` its perimeter). An open
+//! curve is walked around, the way a walker sees it: out along its points on the left face (the
+//! side to the left of the direction of its points), then back on the right face, so
+//! `L_c` is twice its length and the two faces carry separate values. Curve `c` covers
 //! `[S_c/L, (S_c + L_c)/L)` with `S_c = Σ_{c' < c} L_{c'}`, its [`ZSpan`] ([`Domain::z_spans`]).
-//! On a closed curve `z` is periodic within its span, with period `L_c/L`: `z → hi` approaches
-//! the point at `z = lo` (on a single closed curve, `z → 1` approaches `z = 0`). Nothing joins
-//! two spans: boundary values, kernels and solves treat each span on its own.
+//! Every span is periodic, with period `L_c/L`: `z → hi` approaches the point at `z = lo` (on a
+//! single closed curve, `z → 1` approaches `z = 0`; around a slit, the way back ends where the
+//! way out began, and the two faces meet at the far tip). Nothing joins two spans: boundary
+//! values, kernels and solves treat each span on its own.
 //!
 //! # JSON format
 //! ```json
@@ -58,9 +63,12 @@ struct SegInfo {
     /// Arc length at `a`, from the start of the first curve.
     s0: f64,
     len: f64,
-    /// Arc length at `b`, canonical: the curve's start for the closing segment of a closed curve.
+    /// Arc length at `b`, canonical: the curve's start for the closing segment of a closed curve
+    /// (and for the last segment of an open curve's way back).
     end_s: f64,
     curve: u32,
+    /// On an open curve, the index of the same segment on the other face (walked the other way).
+    twin: Option<usize>,
 }
 
 /// The closest boundary point to a query point.
@@ -133,16 +141,24 @@ impl Domain {
         let mut segs = Vec::new();
         let mut s = 0.0;
         for (c, curve) in curves.iter().enumerate() {
+            // The loop of points a walker goes round: a closed curve once, an open one out and back.
             let n = curve.points.len();
-            let start = s;
-            let count = if curve.closed { n } else { n - 1 };
+            let ring: Vec<[f64; 2]> = if curve.closed {
+                curve.points.iter().chain(&curve.points[..1]).copied().collect()
+            } else {
+                curve.points.iter().chain(curve.points.iter().rev().skip(1)).copied().collect()
+            };
+            let (start, first, count) = (s, segs.len(), ring.len() - 1);
             for k in 0..count {
-                let (a, b) = (curve.points[k], curve.points[(k + 1) % n]);
+                let (a, b) = (ring[k], ring[k + 1]);
                 let len = (b[0] - a[0]).hypot(b[1] - a[1]);
-                let end_s = if k + 1 == n { start } else { s + len };
-                segs.push(SegInfo { a, b, s0: s, len, end_s, curve: c as u32 });
+                let end_s = if k + 1 == count { start } else { s + len };
+                // Segment k of the way out is segment count − 1 − k of the way back.
+                let twin = (!curve.closed).then_some(first + count - 1 - k);
+                segs.push(SegInfo { a, b, s0: s, len, end_s, curve: c as u32, twin });
                 s += len;
             }
+            debug_assert!(curve.closed || count == 2 * (n - 1));
         }
         let mut bbox = [f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY];
         for p in curves.iter().flat_map(|c| &c.points) {
@@ -157,12 +173,12 @@ impl Domain {
         &self.curves
     }
 
-    /// Total boundary length `L = Σ_c L_c`.
+    /// Total boundary length `L = Σ_c L_c` (an open curve's length counted once per face).
     pub fn total_length(&self) -> f64 {
         self.total_length
     }
 
-    /// Number of boundary segments.
+    /// Number of boundary segments (an open curve's once per face).
     pub fn segment_count(&self) -> usize {
         self.segs.len()
     }
@@ -177,17 +193,18 @@ impl Domain {
         (self.bbox[2] - self.bbox[0]).hypot(self.bbox[3] - self.bbox[1])
     }
 
-    /// The span of `z` of each curve, in file order: `[S_c/L, (S_c + L_c)/L)`, closed as the
-    /// curve is (the last ends at exactly 1).
+    /// The span of `z` of each curve, in file order: `[S_c/L, (S_c + L_c)/L)`, periodic on every
+    /// curve (an open one is walked around; see the [module docs](self)); the last ends at
+    /// exactly 1.
     pub fn z_spans(&self) -> Vec<ZSpan> {
         let mut spans = Vec::with_capacity(self.curves.len());
         let mut s = 0.0;
-        for (c, curve) in self.curves.iter().enumerate() {
+        for c in 0..self.curves.len() {
             let len: f64 = self.segs.iter().filter(|seg| seg.curve as usize == c).map(|seg| seg.len).sum();
             let lo = s / self.total_length;
             s += len;
             let hi = if c + 1 == self.curves.len() { 1.0 } else { s / self.total_length };
-            spans.push(ZSpan { lo, hi, closed: curve.closed });
+            spans.push(ZSpan { lo, hi, closed: true });
         }
         spans
     }
@@ -201,8 +218,8 @@ impl Domain {
         [seg.a[0] + t * (seg.b[0] - seg.a[0]), seg.a[1] + t * (seg.b[1] - seg.a[1])]
     }
 
-    /// `z = (s0 + t·len)/L` of the point at fraction `t` of segment `k`; the end of a closed
-    /// curve maps to its start, and the result lies in `[0, 1)`.
+    /// `z = (s0 + t·len)/L` of the point at fraction `t` of segment `k`; the end of a curve's loop
+    /// maps to its start, and the result lies in `[0, 1)`.
     fn z_on(&self, k: usize, t: f64) -> f64 {
         let seg = &self.segs[k];
         let s = if t >= 1.0 { seg.end_s } else { seg.s0 + t * seg.len };
@@ -217,14 +234,14 @@ impl Domain {
 
     /// The closest boundary point to `p`, with its distance, `z` and curve.
     pub fn closest_point(&self, p: [f64; 2]) -> BoundaryPoint {
-        self.boundary_point(self.bvh.closest(p))
+        self.boundary_point(p, self.bvh.closest(p))
     }
 
     /// The closest boundary point to `p` given that one lies within `bound` (a hint that prunes
     /// the search; falls back to the full search if none is found within it).
     pub fn closest_point_within(&self, p: [f64; 2], bound: f64) -> BoundaryPoint {
         match self.bvh.closest_within(p, bound * bound) {
-            Some(hit) => self.boundary_point(hit),
+            Some(hit) => self.boundary_point(p, hit),
             None => self.closest_point(p),
         }
     }
@@ -242,10 +259,20 @@ impl Domain {
         (cut(upper).max(0.0), upper)
     }
 
-    fn boundary_point(&self, hit: crate::bvh::Hit) -> BoundaryPoint {
-        let seg = &self.segs[hit.seg];
-        let point = [seg.a[0] + hit.t * (seg.b[0] - seg.a[0]), seg.a[1] + hit.t * (seg.b[1] - seg.a[1])];
-        BoundaryPoint { distance: hit.dist2.sqrt(), z: self.z_on(hit.seg, hit.t), point, curve: seg.curve as usize }
+    /// The boundary point of `hit` as seen from `p`: on an open curve, the face `p` is on (the
+    /// segment walked with `p` on its left; both faces share the geometry).
+    fn boundary_point(&self, p: [f64; 2], hit: crate::bvh::Hit) -> BoundaryPoint {
+        let (mut k, mut t) = (hit.seg, hit.t);
+        let seg = &self.segs[k];
+        if let Some(twin) = seg.twin {
+            let cross = (seg.b[0] - seg.a[0]) * (p[1] - seg.a[1]) - (seg.b[1] - seg.a[1]) * (p[0] - seg.a[0]);
+            if cross < 0.0 {
+                (k, t) = (twin, 1.0 - t);
+            }
+        }
+        let seg = &self.segs[k];
+        let point = [seg.a[0] + t * (seg.b[0] - seg.a[0]), seg.a[1] + t * (seg.b[1] - seg.a[1])];
+        BoundaryPoint { distance: hit.dist2.sqrt(), z: self.z_on(k, t), point, curve: seg.curve as usize }
     }
 
     /// The closest boundary point by testing every segment (`O(n)`, for tests and checks).
@@ -257,7 +284,7 @@ impl Domain {
                 best = crate::bvh::Hit { dist2: d2, seg: k, t };
             }
         }
-        self.boundary_point(best)
+        self.boundary_point(p, best)
     }
 
     /// x-coordinates where the closed curves cross the horizontal line at height `y`.

@@ -146,5 +146,18 @@ pub fn kernel_domain(kernel: &Mixture) -> Result<crate::domain::Domain> {
     let text = kernel.meta.get("domain").and_then(|v| v.as_str()).ok_or_else(|| {
         gilo_core::GiloError::Format("the kernel's metadata has no \"domain\" (fit it with gilo poisson fit)".into())
     })?;
-    crate::domain::Domain::from_json_str(text)
+    let domain = crate::domain::Domain::from_json_str(text)?;
+    // The z convention is part of the kernel: one fitted before slits had two faces (one z per
+    // point of an open curve) would read the wrong values.
+    if let Some(stored) = kernel.meta.get("z_spans") {
+        let spans = serde_json::to_value(domain.z_spans()).map_err(|e| gilo_core::GiloError::Format(e.to_string()))?;
+        if *stored != spans {
+            return Err(gilo_core::GiloError::Format(
+                "the kernel's z spans do not match its domain's (it was fitted under an older boundary parameter, \
+                 with one z per point of an open curve); refit it with gilo poisson reference and gilo poisson fit"
+                    .into(),
+            ));
+        }
+    }
+    Ok(domain)
 }

@@ -7,6 +7,7 @@
 //! * `occluder`: the square plus a closed inner obstacle (a thin wall `0.16 × 1.0` centred at
 //!   `(0.15, 0)`, rotated by 20°), which is a hole of the interior.
 //! * `open-curve`: the square plus an open slit `y = −0.1 + 0.3 sin(πx/1.2)`, `x ∈ [−0.6, 0.6]`.
+//!   Its upper face (left of increasing x) comes first in z, then its lower face.
 //! * `star`: an eight-armed star `r(φ) = 0.3 + 0.65 cos¹²(4φ)` (thin arms, like the paper's
 //!   Octopus), a 2048-gon counter-clockwise from `+x`.
 

@@ -151,3 +151,35 @@ fn json_round_trip_and_errors() {
     assert!(missing.contains("/nonexistent/domain.json"), "{missing}");
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+/// A slit has two faces: a point above the open curve (to the left of the direction of its
+/// points) meets the way out, a point below meets the way back, and the two parameters name the
+/// same point of the plane, mirrored within the slit's span.
+#[test]
+fn a_slit_has_two_faces() {
+    let d = Domain::builtin("open-curve").unwrap();
+    let slit = d.z_spans()[1];
+    let mid = slit.lo + 0.5 * slit.period();
+    for x in [-0.5, -0.2, 0.0, 0.3, 0.55] {
+        let y = -0.1 + 0.3 * (std::f64::consts::PI * x / 1.2).sin();
+        let above = d.closest_point([x, y + 0.01]);
+        let below = d.closest_point([x, y - 0.01]);
+        assert_eq!((above.curve, below.curve), (1, 1), "x = {x}");
+        assert!(above.z >= slit.lo && above.z < mid, "x = {x}: above at z {}", above.z);
+        assert!(below.z > mid && below.z < slit.hi, "x = {x}: below at z {}", below.z);
+        // Nearly the same point of the curve (offsets along y land apart by at most their
+        // length where the curve slopes), at mirrored parameters; point_at agrees with both.
+        assert!((above.point[0] - below.point[0]).abs() < 0.02, "x = {x}");
+        let arc = |z: f64| z * d.total_length();
+        assert!((arc(above.z - slit.lo) - arc(slit.hi - below.z)).abs() < 0.02, "x = {x}");
+        for b in [above, below] {
+            let p = d.point_at(b.z);
+            assert!((p[0] - b.point[0]).hypot(p[1] - b.point[1]) < 1e-9, "x = {x}: {p:?} vs {:?}", b.point);
+        }
+        // The brute-force search picks the same face.
+        assert_eq!(d.closest_brute_force([x, y - 0.01]).z, below.z);
+    }
+    // The far tip joins the faces: just beyond it, both searches meet the middle of the span.
+    let tip = d.closest_point([0.7, -0.1 + 0.3 * (std::f64::consts::PI * 0.6 / 1.2).sin()]);
+    assert!((tip.z - mid).abs() < 1e-9, "{} vs {mid}", tip.z);
+}

@@ -51,8 +51,12 @@ fn spans_follow_the_curves_in_file_order() {
     assert!((spans[0].hi - split).abs() < 1e-12 && spans[1].lo == spans[0].hi);
     assert!(spans.iter().all(|s| s.closed));
     assert_eq!(Domain::builtin("disk").unwrap().z_spans(), [ZSpan::WHOLE_CLOSED]);
-    let slit = Domain::builtin("open-curve").unwrap().z_spans();
-    assert!(slit[0].closed && !slit[1].closed);
+    // A slit is walked around, both faces: a periodic span twice its length.
+    let d = Domain::builtin("open-curve").unwrap();
+    let slit = d.z_spans();
+    assert!(slit.iter().all(|s| s.closed));
+    let slit_length: f64 = d.curves()[1].points.windows(2).map(|w| (w[1][0] - w[0][0]).hypot(w[1][1] - w[0][1])).sum();
+    assert!((slit[1].period() - 2.0 * slit_length / d.total_length()).abs() < 1e-12);
 }
 
 /// A constant read from a CSV stays that constant up to each span's ends: nothing joins the
@@ -121,4 +125,20 @@ fn holed_disk_kernel_solves_constant_and_harmonic_boundary_values() {
             );
         }
     }
+}
+
+/// A kernel whose recorded z spans differ from its domain's (one fitted when a slit had a single
+/// face) is refused with a message to refit, rather than solved with the wrong values.
+#[test]
+fn a_kernel_of_another_z_convention_is_refused() {
+    let d = Domain::builtin("open-curve").unwrap();
+    let mut kernel = gilo_core::Mixture::new_kernel(3, 2, 1).unwrap();
+    kernel.push(&[1.0], &[0.0, 0.0, 0.5], &[0.1, 0.0, 0.0, 0.0, 0.1, 0.0, 0.0, 0.0, 0.01]).unwrap();
+    kernel.meta.insert("domain".into(), serde_json::Value::String(d.to_json()));
+    kernel.meta.insert("z_spans".into(), serde_json::to_value(d.z_spans()).unwrap());
+    assert!(gilo_poisson::kernel::kernel_domain(&kernel).is_ok());
+    let one_faced = [ZSpan { lo: 0.0, hi: 0.775, closed: true }, ZSpan { lo: 0.775, hi: 1.0, closed: false }];
+    kernel.meta.insert("z_spans".into(), serde_json::to_value(one_faced).unwrap());
+    let err = gilo_poisson::kernel::kernel_domain(&kernel).unwrap_err().to_string();
+    assert!(err.contains("refit"), "{err}");
 }

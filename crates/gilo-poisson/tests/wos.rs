@@ -211,3 +211,39 @@ fn wos_reproduces_a_harmonic_polynomial_on_every_builtin() {
         eprintln!("{name}: worst |err|/σ = {worst:.2}, {:.1} steps/walk", sol.stats.counts.steps_per_walk());
     }
 }
+
+/// Different values on the two faces of a slit: +1 on its upper face, −1 on its lower one and 0
+/// on the square. Just above the slit u is near +1, just below near −1, and far from it near 0.
+#[test]
+fn each_face_of_a_slit_keeps_its_own_values() {
+    let d = Domain::builtin("open-curve").unwrap();
+    let slit = d.z_spans()[1];
+    let mid = slit.lo + 0.5 * slit.period();
+    let g = move |z: f64| {
+        if z < slit.lo {
+            0.0
+        } else if z < mid {
+            1.0
+        } else {
+            -1.0
+        }
+    };
+    let size = 32;
+    let sol = wos::solve(&d, &g, size, size, 400, 3).unwrap();
+    let grid = d.grid(size, size).unwrap();
+    let at = |p: [f64; 2]| {
+        let i = ((p[0] + 1.0) / 2.0 * size as f64) as usize;
+        let j = ((p[1] + 1.0) / 2.0 * size as f64) as usize;
+        let k = j * size as usize + i;
+        (grid.centre_of(k), sol.image.data[k])
+    };
+    let y = |x: f64| -0.1 + 0.3 * (std::f64::consts::PI * x / 1.2).sin();
+    for x in [-0.3, 0.0, 0.3] {
+        let (pa, above) = at([x, y(x) + 0.04]);
+        let (pb, below) = at([x, y(x) - 0.04]);
+        eprintln!("x {x}: u{pa:?} = {above:.3}, u{pb:?} = {below:.3}");
+        assert!(above > 0.4 && below < -0.4, "x = {x}: above {above}, below {below}");
+    }
+    let (_, corner) = at([-0.95, -0.95]);
+    assert!(corner.abs() < 0.1, "{corner}");
+}

@@ -1,7 +1,7 @@
 //! Accuracy on unseen boundary values, WoS speed against error, and the disk's narrow spikes.
 
 use super::{DomainRun, pct};
-use crate::boundary::{SpanValues, held_out_cases, spike_cases};
+use crate::boundary::{SpanValues, held_out_cases, slit_face_cases, spike_cases};
 use crate::solve::SolveSettings;
 use crate::{disk, wos};
 use gilo_core::{GiloError, Result};
@@ -57,7 +57,8 @@ fn abs_diff(a: &Image, b: &Image) -> Result<Image> {
 }
 
 impl DomainRun<'_> {
-    /// Every held-out case at the demo size: our error and time, the WoS sweep and its
+    /// Every held-out case at the demo size (with opposite values on the faces of each slit): our
+    /// error and time, the WoS sweep and its
     /// equal-error extrapolation, and the images (written under the page folder).
     pub fn accuracy(&self) -> Result<Vec<CaseResult>> {
         let size = self.config.size;
@@ -67,7 +68,8 @@ impl DomainRun<'_> {
             _ => return Err(GiloError::InvalidArgument("the demo needs at least one WoS walk count".into())),
         };
         let mut out = Vec::new();
-        for (k, (case, g)) in held_out_cases()?.into_iter().enumerate() {
+        let cases = [held_out_cases()?, slit_face_cases(&self.domain)?].concat();
+        for (k, (case, g)) in cases.into_iter().enumerate() {
             let r = self.reference(&g, size, &mask)?;
             let (ours, t_ours) = median_seconds(5, || self.solve(&g, size, &SolveSettings::exact(Backend::Cpu)))?;
             let err = metrics::rel_l2(&ours.image, &r.image, Some(&mask))?;
