@@ -31,6 +31,14 @@
 //! split into spans (the boundary parameter of a domain with several curves): only the lobes
 //! whose mean, taken modulo 1, lies in the span are sliced (at that reduced mean), with period
 //! `hi − lo` on a closed span and none on an open one, so that spans never share a lobe.
+//!
+//! A slice may finally be **folded** ([`Folding`]): the function on the kept coordinates is
+//! the sum of every sliced lobe and its images under point maps `x ↦ ±x + o` (a point
+//! reflection or a translation, so the image keeps the covariance Σ'), as on a domain whose
+//! edges are glued to one another (the equal-area octahedral square: each edge folds onto
+//! itself through a half-turn about its midpoint). An image is emitted only where it reaches the
+//! folding's window (every kept axis within `√`[`PERIODIC_IMAGE_MAHALANOBIS`] marginal σ of it).
+//! Backward, an image's `(gw, gμ, G)` reach its sliced lobe as `(gw, ±gμ, G)`.
 
 use crate::params::MixtureGrad;
 use gilo_core::linalg::{self, LN_2PI, MAX_DIM};
@@ -51,6 +59,38 @@ pub struct SliceSpec {
     pub period: Option<f64>,
     /// The span of the (single) fixed coordinate whose lobes alone are sliced (module docs).
     pub span: Option<ZSpan>,
+    /// Images of every sliced lobe under point maps of the kept coordinates (module docs).
+    pub folding: Option<Folding>,
+}
+
+/// A point map of the kept coordinates, `x ↦ sign·x + offset` with `sign = ±1`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PointMap {
+    /// `+1` (a translation) or `−1` (a point reflection through `offset / 2`).
+    pub sign: f64,
+    /// The offset, one per kept coordinate.
+    pub offset: Vec<f64>,
+}
+
+/// The images that fold a slice (module docs): maps, and the window `[lo, hi]` per kept
+/// coordinate where an image must reach to be emitted.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Folding {
+    /// The point maps (the identity is implied and always emitted).
+    pub maps: Vec<PointMap>,
+    /// `[lo, hi]` per kept coordinate.
+    pub window: Vec<[f64; 2]>,
+}
+
+impl Folding {
+    /// Whether a lobe at `mean` with covariance `cov` (f × f) reaches the window.
+    fn reaches(&self, mean: &[f64], cov: &[f64]) -> bool {
+        let f = mean.len();
+        self.window.iter().enumerate().all(|(r, &[lo, hi])| {
+            let gap = (lo - mean[r]).max(mean[r] - hi).max(0.0);
+            gap * gap <= PERIODIC_IMAGE_MAHALANOBIS * cov[r * f + r]
+        })
+    }
 }
 
 /// One interval `[lo, hi)` of a coordinate on `[0, 1)`, closed (periodic with period `hi − lo`,
@@ -102,14 +142,21 @@ impl SliceSpec {
     /// Conditioning on `fixed = values`, keeping every other coordinate in ascending order.
     pub fn condition(dim: usize, fixed: &[usize], values: &[f64]) -> Result<Self> {
         let keep = (0..dim).filter(|k| !fixed.contains(k)).collect();
-        let s = Self { keep, fixed: fixed.to_vec(), values: values.to_vec(), period: None, span: None };
+        let s = Self { keep, fixed: fixed.to_vec(), values: values.to_vec(), period: None, span: None, folding: None };
         s.check(dim)?;
         Ok(s)
     }
 
     /// Marginal onto `keep`.
     pub fn marginal(dim: usize, keep: &[usize]) -> Result<Self> {
-        let s = Self { keep: keep.to_vec(), fixed: Vec::new(), values: Vec::new(), period: None, span: None };
+        let s = Self {
+            keep: keep.to_vec(),
+            fixed: Vec::new(),
+            values: Vec::new(),
+            period: None,
+            span: None,
+            folding: None,
+        };
         s.check(dim)?;
         Ok(s)
     }
@@ -138,6 +185,23 @@ impl SliceSpec {
         }
         s.span = Some(span);
         Ok(s)
+    }
+
+    /// The same slice folded by `folding` (module docs): one offset and one window interval per
+    /// kept coordinate, signs ±1.
+    pub fn folded(mut self, folding: Folding) -> Result<Self> {
+        let f = self.keep.len();
+        let bad_map = |m: &PointMap| {
+            m.offset.len() != f || m.offset.iter().any(|v| !v.is_finite()) || (m.sign != 1.0 && m.sign != -1.0)
+        };
+        if folding.window.len() != f || folding.window.iter().any(|w| !(w[0] < w[1])) || folding.maps.iter().any(bad_map)
+        {
+            return Err(GiloError::InvalidArgument(format!(
+                "a folding needs a window interval lo < hi and an offset per kept coordinate ({f}) and signs ±1"
+            )));
+        }
+        self.folding = Some(folding);
+        Ok(self)
     }
 
     /// The offsets of the fixed value that a lobe may be sliced at: `0`, then `∓p` if periodic.
@@ -179,6 +243,8 @@ pub struct SliceCache {
     b: Vec<f64>,
     /// `T⁻¹`, N × k × k.
     t_inv: Vec<f64>,
+    /// The sign of the point map that made each sliced lobe (+1 for the lobe itself).
+    sign: Vec<f64>,
 }
 
 /// Slices `m` by `spec`, returning the sliced mixture and the cache for [`slice_backward`].
@@ -198,6 +264,7 @@ pub fn slice_forward(m: &Mixture, spec: &SliceSpec) -> Result<(Mixture, SliceCac
         delta: Vec::with_capacity(n * k),
         b: Vec::with_capacity(n * f * k),
         t_inv: Vec::with_capacity(n * k * k),
+        sign: Vec::with_capacity(n),
     };
     let mut w = vec![0.0; m.channels()];
     let (mut mean, mut cov) = (vec![0.0; f], vec![0.0; f * f]);
@@ -264,13 +331,22 @@ pub fn slice_forward(m: &Mixture, spec: &SliceSpec) -> Result<(Mixture, SliceCac
             for (o, x) in w.iter_mut().zip(lobe.weight) {
                 *o = x * density;
             }
-            out.push(&w, &mean, &cov)?;
-            cache.source.push(i);
-            cache.density.push(density);
-            cache.a.extend_from_slice(&a);
-            cache.delta.extend_from_slice(&delta);
-            cache.b.extend_from_slice(&b);
-            cache.t_inv.extend_from_slice(&t_inv[..k * k]);
+            let identity = PointMap { sign: 1.0, offset: vec![0.0; f] };
+            let maps = std::iter::once(&identity).chain(spec.folding.iter().flat_map(|fold| &fold.maps));
+            for (j, map) in maps.enumerate() {
+                let image: Vec<f64> = mean.iter().zip(&map.offset).map(|(x, o)| map.sign * x + o).collect();
+                if j > 0 && spec.folding.as_ref().is_some_and(|fold| !fold.reaches(&image, &cov)) {
+                    continue;
+                }
+                out.push(&w, &image, &cov)?;
+                cache.source.push(i);
+                cache.sign.push(map.sign);
+                cache.density.push(density);
+                cache.a.extend_from_slice(&a);
+                cache.delta.extend_from_slice(&delta);
+                cache.b.extend_from_slice(&b);
+                cache.t_inv.extend_from_slice(&t_inv[..k * k]);
+            }
         }
     }
     Ok((out, cache))
@@ -292,11 +368,13 @@ pub fn slice_backward(m: &Mixture, cache: &SliceCache, upstream: &MixtureGrad) -
     let mut g = MixtureGrad::zeros(m.len(), d, ch);
     for (i, &src) in cache.source.iter().enumerate() {
         let lobe = m.lobe(src);
-        let (gw, gmu, gcov) = (
-            &upstream.weight[i * ch..(i + 1) * ch],
-            &upstream.mean[i * f..(i + 1) * f],
-            &upstream.cov[i * f * f..(i + 1) * f * f],
-        );
+        // An image x ↦ ±x + o passes ±gμ' to its sliced lobe (Σ' and w' are unchanged).
+        let mut signed = [0.0; MAX_DIM];
+        for (o, g) in signed.iter_mut().zip(&upstream.mean[i * f..(i + 1) * f]) {
+            *o = cache.sign[i] * g;
+        }
+        let (gw, gmu, gcov) =
+            (&upstream.weight[i * ch..(i + 1) * ch], &signed[..f], &upstream.cov[i * f * f..(i + 1) * f * f]);
         let dens = cache.density[i];
         let a = &cache.a[i * k..(i + 1) * k];
         let delta = &cache.delta[i * k..(i + 1) * k];

@@ -5,7 +5,7 @@
 //! a [`SliceSpec`] (how to slice the N-d mixture), a reference image over a rectangular domain of
 //! the kept coordinates, and an optional mask.
 
-use crate::slice::{SliceSpec, ZSpan, span_of, spans_cover_unit};
+use crate::slice::{Folding, SliceSpec, ZSpan, span_of, spans_cover_unit};
 use gilo_core::{GiloError, Result};
 use gilo_image::Filter;
 use gilo_image::Image;
@@ -47,6 +47,7 @@ pub struct ImageSlicer {
     image: Image,
     domain: [f64; 4],
     filter: Filter,
+    folding: Option<Folding>,
 }
 
 impl ImageSlicer {
@@ -55,7 +56,15 @@ impl ImageSlicer {
         if image.width == 0 || image.height == 0 {
             return Err(GiloError::InvalidArgument("the image is empty".into()));
         }
-        Ok(Self { image, domain: [0.0, 0.0, 1.0, 1.0], filter: Filter::Pixel })
+        Ok(Self { image, domain: [0.0, 0.0, 1.0, 1.0], filter: Filter::Pixel, folding: None })
+    }
+
+    /// The same image with its domain's edges glued by `folding` (see [`SliceSpec::folded`]):
+    /// every lobe is rendered with its images.
+    pub fn with_folding(mut self, folding: Folding) -> Result<Self> {
+        SliceSpec::marginal(2, &[0, 1])?.folded(folding.clone())?;
+        self.folding = Some(folding);
+        Ok(self)
     }
 
     /// The same image over the world rectangle `[x0, y0, x1, y1]` (render convention).
@@ -82,8 +91,12 @@ impl Slicer for ImageSlicer {
         1
     }
     fn slice(&self, _index: usize) -> Result<Slice> {
+        let spec = SliceSpec::marginal(2, &[0, 1])?;
         Ok(Slice {
-            spec: SliceSpec::marginal(2, &[0, 1])?,
+            spec: match &self.folding {
+                Some(folding) => spec.folded(folding.clone())?,
+                None => spec,
+            },
             reference: self.image.clone(),
             mask: None,
             domain: self.domain,

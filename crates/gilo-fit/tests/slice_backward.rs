@@ -162,3 +162,50 @@ fn params_round_trip_and_resize() {
     assert_eq!(q.len(), 8);
     assert_eq!(q.to_mixture().unwrap().lobe(3).weight, back.lobe(0).weight);
 }
+
+/// The folds of the square `[−0.6, 0.6]²`: half-turns about the edge midpoints and the
+/// diagonal translations they compose to.
+fn square_folding() -> gilo_fit::slice::Folding {
+    use gilo_fit::slice::{Folding, PointMap};
+    let reflect = |c: [f64; 2]| PointMap { sign: -1.0, offset: vec![2.0 * c[0], 2.0 * c[1]] };
+    let shift = |o: [f64; 2]| PointMap { sign: 1.0, offset: o.to_vec() };
+    let maps = vec![
+        reflect([0.6, 0.0]),
+        reflect([-0.6, 0.0]),
+        reflect([0.0, 0.6]),
+        reflect([0.0, -0.6]),
+        shift([1.2, 1.2]),
+        shift([-1.2, -1.2]),
+    ];
+    Folding { maps, window: vec![[-0.6, 0.6]; 2] }
+}
+
+#[test]
+fn folded_slice_backward_matches_finite_differences() {
+    let mut rng = Rng::new(17);
+    for d in 2..=3usize {
+        let m = random_mixture(&mut rng, 3, d, 2);
+        let spec = if d == 2 {
+            SliceSpec::marginal(2, &[0, 1]).unwrap()
+        } else {
+            SliceSpec::condition(3, &[1], &[rng.uniform(-0.3, 0.3)]).unwrap()
+        };
+        let spec = spec.folded(square_folding()).unwrap();
+        let (sliced, _) = slice_forward(&m, &spec).unwrap();
+        assert!(sliced.len() > m.len(), "these wide lobes have images in the window");
+        check(&m, &spec, &mut rng);
+    }
+}
+
+#[test]
+fn folded_slice_holds_each_lobe_and_its_images_and_drops_far_ones() {
+    let mut m = Mixture::new(2, 1).unwrap();
+    // Near the right edge: images across it (−x + (1.2, 0)) and nowhere else.
+    m.push(&[1.0], &[0.55, 0.1], &[1e-3, 0.0, 0.0, 1e-3]).unwrap();
+    let spec = SliceSpec::marginal(2, &[0, 1]).unwrap().folded(square_folding()).unwrap();
+    let (folded, _) = slice_forward(&m, &spec).unwrap();
+    assert_eq!(folded.len(), 2);
+    assert_eq!(folded.lobe(1).mean, &[1.2 - 0.55, -0.1]);
+    let bad = gilo_fit::slice::Folding { maps: vec![], window: vec![[0.0, 1.0]] };
+    assert!(SliceSpec::marginal(2, &[0, 1]).unwrap().folded(bad).is_err());
+}
