@@ -754,7 +754,7 @@ fn normal_tail(z: f64) -> f64 {
 ///   `erfc x = (e^{−x²}/√π) / (x + (1/2)/(x + 1/(x + (3/2)/(x + 2/(x + …)))))`, 60 levels evaluated
 ///   from the bottom up;
 /// - beyond, 0 (below the smallest subnormal); `erfc(−x) = 2 − erfc(x)`.
-fn erfc(x: f64) -> f64 {
+pub fn erfc(x: f64) -> f64 {
     const TWO_OVER_SQRT_PI: f64 = std::f64::consts::FRAC_2_SQRT_PI;
     if x.is_nan() {
         return x;

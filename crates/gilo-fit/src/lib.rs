@@ -14,3 +14,4 @@ pub mod quality;
 pub mod slice;
 pub mod slicer;
 pub mod tone;
+pub mod weights;
