@@ -194,7 +194,9 @@ impl SliceSpec {
         let bad_map = |m: &PointMap| {
             m.offset.len() != f || m.offset.iter().any(|v| !v.is_finite()) || (m.sign != 1.0 && m.sign != -1.0)
         };
-        if folding.window.len() != f || folding.window.iter().any(|w| !(w[0] < w[1])) || folding.maps.iter().any(bad_map)
+        if folding.window.len() != f
+            || folding.window.iter().any(|w| !(w[0] < w[1]))
+            || folding.maps.iter().any(bad_map)
         {
             return Err(GiloError::InvalidArgument(format!(
                 "a folding needs a window interval lo < hi and an offset per kept coordinate ({f}) and signs ±1"

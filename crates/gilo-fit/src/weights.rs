@@ -74,9 +74,8 @@ pub fn nonnegative_weights_with_mass(
             *o = g[r * n..(r + 1) * n].iter().zip(v).map(|(a, x)| a * x).sum();
         }
     };
-    let objective = |v: &[f64], gv: &[f64]| {
-        v.iter().zip(gv).zip(&b).map(|((x, gx), bx)| 0.5 * x * gx - bx * x).sum::<f64>()
-    };
+    let objective =
+        |v: &[f64], gv: &[f64]| v.iter().zip(gv).zip(&b).map(|((x, gx), bx)| 0.5 * x * gx - bx * x).sum::<f64>();
     // L = λmax(G') by power iteration from the all-ones vector (G' ≥ 0 entrywise for
     // non-negative columns, so it is not orthogonal to the top eigenvector).
     let mut x = vec![1.0; n];
@@ -93,7 +92,11 @@ pub fn nonnegative_weights_with_mass(
     }
     if lambda <= 0.0 {
         // No column sees the reference: any feasible point is optimal.
-        return Ok(project_to_simplex(&vec![total / n as f64; n], total).iter().zip(mass).map(|(v, m)| v / m).collect());
+        return Ok(project_to_simplex(&vec![total / n as f64; n], total)
+            .iter()
+            .zip(mass)
+            .map(|(v, m)| v / m)
+            .collect());
     }
     let step = 1.0 / (1.05 * lambda);
     let start: Vec<f64> = start.iter().zip(mass).map(|(w, m)| w.max(0.0) * m).collect();
@@ -193,8 +196,7 @@ mod tests {
             let y: Vec<f64> = (0..pixels).map(|_| rng.uniform(0.0, 2.0)).collect();
             let mass: Vec<f64> = (0..n).map(|_| rng.uniform(0.5, 2.0)).collect();
             let total = rng.uniform(0.1, 5.0);
-            let gram: Vec<f64> =
-                (0..n * n).map(|k| (0..pixels).map(|p| a[k / n][p] * a[k % n][p]).sum()).collect();
+            let gram: Vec<f64> = (0..n * n).map(|k| (0..pixels).map(|p| a[k / n][p] * a[k % n][p]).sum()).collect();
             let rhs: Vec<f64> = (0..n).map(|i| (0..pixels).map(|p| a[i][p] * y[p]).sum()).collect();
             let w = nonnegative_weights_with_mass(&gram, &rhs, &mass, total, &vec![1.0; n]).unwrap();
             let kept: f64 = w.iter().zip(&mass).map(|(w, m)| w * m).sum();

@@ -5,6 +5,7 @@
 //! - [`texels`]: the R×R equal-area octahedral texels and their clamped cosines.
 //! - [`transport`]: per-vertex transport `T_v` over the texels, direct and interreflected
 //!   (Sloan 2002), as a shardable [`gilo_core::io::ReferenceSet`].
+//! - [`envfit`]: environment maps fitted as energy-true 2D mixtures over the octahedral square.
 //! - [`envsample`], [`reference`]: the Monte Carlo ground truth under the full-resolution map
 //!   (luminance importance sampling with MIS), with its standard error.
 //! - [`sh`], [`haar`], [`gauss2d`], [`operator`]: the baselines (SH, Haar top-K, per-vertex
@@ -13,6 +14,7 @@
 //! - [`csv`]: the per-vertex CSV interface; [`lightmap`]: per-vertex results baked into an atlas.
 
 pub mod csv;
+pub mod envfit;
 pub mod envsample;
 pub mod gauss2d;
 pub mod haar;
