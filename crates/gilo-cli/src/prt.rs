@@ -1,6 +1,7 @@
-//! `gilo prt transport|reference|project|relight|report`: precomputed radiance transfer on
+//! `gilo prt transport|reference|project|relight|report|env`: precomputed radiance transfer on
 //! diffuse meshes (gilo-prt): the transport, the Monte Carlo ground truth, the baselines'
-//! projections, relighting, and a comparison page.
+//! projections, relighting, a comparison page, and environment maps fitted as energy-true
+//! mixtures over the octahedral square.
 
 use crate::prt_report::{ReportArgs, report};
 use clap::{Args, Subcommand};
@@ -8,6 +9,7 @@ use gilo_core::GiloError;
 use gilo_core::io::Shard;
 use gilo_image::Image;
 use gilo_prt::csv::write_vertex_csv;
+use gilo_prt::envfit::{EnvFitOptions, EnvTarget, finish_env_fit};
 use gilo_prt::envsample::EnvSampler;
 use gilo_prt::lightmap::bake_lightmap;
 use gilo_prt::operator::{FitOptions, prepare_env, project, read_operator, relight, write_operator};
@@ -15,6 +17,7 @@ use gilo_prt::reference::reference_radiance;
 use gilo_prt::scene::{DEFAULT_GROUND_RES, parse_albedo};
 use gilo_prt::transport::{compute_transport, direct_vertices};
 use gilo_prt::{Method, PrtScene, SceneOptions, TransportOptions};
+use gilo_raster::render::Backend;
 use gilo_scene::obj_write::write_obj;
 use indicatif::{ProgressBar, ProgressStyle};
 use serde_json::json;
@@ -38,6 +41,40 @@ pub enum PrtCommand {
     /// An HTML page comparing the reference with every method: renders, error images, and a
     /// table of floats per vertex, MSE, relative MSE and times.
     Report(ReportArgs),
+    /// Fits an equirect map as N 2D Gaussians over the equal-area octahedral square (radiance,
+    /// RGB), with each channel's energy 4π∫∫g kept and the brightest direction within a texel.
+    Env(EnvFitArgs),
+}
+
+/// `gilo prt env`.
+#[derive(Args)]
+pub struct EnvFitArgs {
+    /// Equirectangular environment map (.exr or .hdr; RGB or RGBA).
+    map: PathBuf,
+    /// Degrees added to φ of the map (a turn about +y).
+    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
+    env_rotate: f64,
+    /// Lobes N (the paper uses 3, 20, 40 and 100).
+    #[arg(long)]
+    gaussians: usize,
+    /// Octahedral fit grid R (R×R texels).
+    #[arg(long, default_value_t = gilo_prt::envfit::DEFAULT_RES)]
+    res: usize,
+    /// Fitter iterations.
+    #[arg(long, default_value_t = gilo_prt::envfit::DEFAULT_ITERATIONS)]
+    iters: usize,
+    /// Seed of every random choice.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Where the rasteriser runs.
+    #[arg(long, value_enum, default_value_t = Backend::default())]
+    backend: Backend,
+    /// Resume from the checkpoint beside the output.
+    #[arg(long)]
+    resume: bool,
+    /// Output mixture (.json or .safetensors).
+    #[arg(short, long)]
+    output: PathBuf,
 }
 
 /// The scene: a mesh file or a built-in scene, with its ground and albedo.
@@ -221,6 +258,7 @@ pub fn run(cmd: PrtCommand) -> Result<(), GiloError> {
         PrtCommand::Project(a) => project_cmd(a),
         PrtCommand::Relight(a) => relight_cmd(a),
         PrtCommand::Report(a) => report(a),
+        PrtCommand::Env(a) => env_fit(a),
     }
 }
 
@@ -407,4 +445,27 @@ pub fn timed_relight(
     }
     times.sort_by(f64::total_cmp);
     Ok((rgb, env_seconds, times[2]))
+}
+
+fn env_fit(a: EnvFitArgs) -> Result<(), GiloError> {
+    gilo_core::io::Format::from_path(&a.output)?;
+    let options = EnvFitOptions { gaussians: a.gaussians, res: a.res, iterations: a.iters, seed: a.seed };
+    let image = EnvArgs { env: a.map.clone(), env_rotate: a.env_rotate }.read()?;
+    let target = EnvTarget::new(&image, a.env_rotate, a.res).map_err(|e| e.in_file(&a.map))?;
+    tracing::info!(map = %a.map.display(), res = a.res, gaussians = a.gaussians, "fitting the environment");
+    let mut config = options.config();
+    config.checkpoint_every = 200;
+    let (fitter, seconds) = crate::fit::run_with_checkpoints(&target.slicer, &config, a.backend, &a.output, a.resume)?;
+    let start = Instant::now();
+    let fit = finish_env_fit(&target, &fitter.mixture()?)?;
+    let seconds = seconds + start.elapsed().as_secs_f64();
+    tracing::info!(lobes = fit.stats.lobes, rel_l2 = fit.stats.rel_l2, "solved the weights in linear radiance");
+    let mut mixture = fit.mixture.clone();
+    mixture
+        .meta
+        .insert("provenance".into(), fit.provenance(&a.map.display().to_string(), a.env_rotate, &options, seconds));
+    gilo_core::io::write_mixture(&a.output, &mixture)?;
+    let _ = std::fs::remove_file(gilo_fit::fit::checkpoint_path(&a.output));
+    println!("{}", json!({"stats": fit.stats, "seconds": seconds}));
+    Ok(())
 }

@@ -23,7 +23,8 @@
 //!    under-weights a night sky's few bright pixels; this step cannot, and the constraint holds
 //!    to rounding, so energy and colour are kept on every map.
 //!
-//! **The written mixture** is plain: the lobes and their images that reach the square, all as
+//! **The written mixture** is plain: the lobes and their images that bring at least
+//! [`IMAGE_MASS`] of the lobe into the square, all as
 //! ordinary 2D Gaussians, so any reader evaluates `g` on `[0, 1]²` by summing them and its mass
 //! inside the square is the energy ([`mass_in_square`]). `meta.provenance.source_lobe` names
 //! each lobe's fitted lobe.
@@ -340,6 +341,10 @@ pub fn fit_env(
     finish_env_fit(&target, &fitter.mixture()?)
 }
 
+/// The least fraction of its lobe's mass that a fold image must bring into the square to be
+/// kept in the solved and written mixture (the rasteriser's default per-lobe tolerance).
+pub const IMAGE_MASS: f64 = 1e-4;
+
 /// Each lobe of `fitted` folded into the square with its images ([`octahedral_folding`]), its
 /// exact design column (texel means at unit weight), its mass inside the square, and the weights
 /// solved in linear radiance under the energy (module docs, steps 3–4).
@@ -358,7 +363,17 @@ fn solve(target: &EnvTarget, fitted: &Mixture) -> Result<Solved> {
         .map(|l| {
             let mut one = Mixture::new(2, 3)?;
             one.push(&[1.0; 3], &fold_into_square([l.mean[0], l.mean[1]]), l.cov)?;
-            Ok(slice_forward(&one, &spec)?.0)
+            let all = slice_forward(&one, &spec)?.0;
+            // Images that bring less than IMAGE_MASS of the lobe into the square are left out.
+            let mut family = Mixture::new(2, 3)?;
+            for (j, image) in all.lobes().enumerate() {
+                let mut cell = [0.0];
+                box_masses(image.mean, image.cov, 1, 1.0, &mut cell);
+                if j == 0 || cell[0] >= IMAGE_MASS {
+                    family.push(image.weight, image.mean, image.cov)?;
+                }
+            }
+            Ok(family)
         })
         .collect::<Result<_>>()?;
     let members: Vec<(Vec<f64>, Vec<f64>)> =

@@ -11,6 +11,7 @@
 //! `weight [V, K, C]`, `mean [V, K, 2]` (s, t), `cov [V, K, 3]` (σ_ss, σ_st, σ_tt). The `exact`
 //! operator is the transport file itself.
 
+use crate::envfit::texel_means;
 use crate::envsample::check_env_image;
 use crate::gauss2d::{Lobes, fit_vertex, relight_vertex};
 use crate::haar::{check_res, haar_2d, top_k};
@@ -18,7 +19,7 @@ use crate::sh::{project_env, project_transport, texel_weights};
 use crate::texels::OctGrid;
 use crate::transport::{Transport, TransportProvenance};
 use gilo_core::io::write_atomically;
-use gilo_core::{GiloError, Result};
+use gilo_core::{GiloError, Mixture, Result};
 use gilo_image::Image;
 use gilo_scene::{EnvMap, Layout};
 use rayon::prelude::*;
@@ -241,14 +242,14 @@ pub enum PreparedEnv {
     Sh(Vec<[f64; 3]>),
 }
 
-/// The RGB octahedral texel means of an equirect map at R×R (solid-angle-weighted means over
-/// each texel, [`EnvMap::resample`]).
+/// The RGB octahedral texel means of an equirect map turned by `rotation_deg`, at R×R, in world
+/// directions (solid-angle-weighted means over each texel, [`EnvMap::resample_in_world`]).
 pub fn octahedral_env(image: &Image, rotation_deg: f64, res: usize) -> Result<Vec<[f64; 3]>> {
     check_env_image(image)?;
     let rgb: Vec<f32> = image.data.chunks_exact(image.channels).flat_map(|p| [p[0], p[1], p[2]]).collect();
     let env = EnvMap::new(Image::from_data(image.width, image.height, 3, rgb)?, Layout::Equirect)?
         .with_rotation(rotation_deg)
-        .resample(Layout::Octahedral, res as u32, res as u32)?;
+        .resample_in_world(Layout::Octahedral, res as u32, res as u32)?;
     Ok(env.image().data.chunks_exact(3).map(|p| [p[0] as f64, p[1] as f64, p[2] as f64]).collect())
 }
 
@@ -257,20 +258,50 @@ pub fn prepare_env(op: &Operator, image: &Image, rotation_deg: f64) -> Result<Pr
     check_env_image(image)?;
     Ok(match op.method() {
         Method::Sh(order) => PreparedEnv::Sh(project_env(image, rotation_deg, order)),
-        Method::Haar(_) => {
-            let texels = octahedral_env(image, rotation_deg, op.res)?;
-            PreparedEnv::Haar(
-                (0..3)
-                    .map(|c| {
-                        let mut plane: Vec<f64> = texels.iter().map(|t| t[c]).collect();
-                        haar_2d(&mut plane, op.res);
-                        plane
-                    })
-                    .collect(),
-            )
-        }
-        Method::Exact | Method::Gauss2d(_) => PreparedEnv::Texels(octahedral_env(image, rotation_deg, op.res)?),
+        _ => from_texels(op, octahedral_env(image, rotation_deg, op.res)?),
     })
+}
+
+/// Octahedral grid on which an environment mixture is projected onto SH (the operator's own
+/// grid may be as coarse as 8×8, where a sun's place within its texel, 25° wide, would be lost).
+pub const SH_MIXTURE_RES: usize = 64;
+
+/// Prepares an environment mixture over the octahedral square (`gilo prt env`, radiance RGB,
+/// [`crate::envfit`]) for `op`: its exact R×R texel means ([`texel_means`]); for SH, the
+/// projection `l_i = 4π Σ_k L_k Ȳ_{k,i} / R²` ([`texel_weights`]) of its texel means at
+/// [`SH_MIXTURE_RES`].
+pub fn prepare_env_mixture(op: &Operator, env: &Mixture) -> Result<PreparedEnv> {
+    Ok(match op.method() {
+        Method::Sh(order) => {
+            let n2 = order * order;
+            let texels = texel_means(env, SH_MIXTURE_RES)?;
+            let weights = texel_weights(&OctGrid::new(SH_MIXTURE_RES), order);
+            let mut l = vec![[0.0; 3]; n2];
+            for (k, t) in texels.iter().enumerate() {
+                for (li, w) in l.iter_mut().zip(&weights[k * n2..(k + 1) * n2]) {
+                    (0..3).for_each(|c| li[c] += 4.0 * std::f64::consts::PI * t[c] * w);
+                }
+            }
+            PreparedEnv::Sh(l)
+        }
+        _ => from_texels(op, texel_means(env, op.res)?),
+    })
+}
+
+/// The texel-based preparations: the texel means themselves, or their Haar transform.
+fn from_texels(op: &Operator, texels: Vec<[f64; 3]>) -> PreparedEnv {
+    match op.method() {
+        Method::Haar(_) => PreparedEnv::Haar(
+            (0..3)
+                .map(|c| {
+                    let mut plane: Vec<f64> = texels.iter().map(|t| t[c]).collect();
+                    haar_2d(&mut plane, op.res);
+                    plane
+                })
+                .collect(),
+        ),
+        _ => PreparedEnv::Texels(texels),
+    }
 }
 
 /// The RGB exit radiance of every vertex under a prepared environment.

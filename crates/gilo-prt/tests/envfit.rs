@@ -198,3 +198,42 @@ fn cell_masses_match_quadrature_for_narrow_correlated_lobes() {
     // Across the left edge, (0, 2) borders (0, 5).
     assert!((fold_distance_texels((0, 2), (0, 5), 8) - 1.0).abs() < 1e-12);
 }
+
+#[test]
+fn relighting_with_the_fitted_mixture_matches_the_map_within_the_fit_error() {
+    use gilo_core::io::Shard;
+    use gilo_prt::operator::{FitOptions, octahedral_env, prepare_env, prepare_env_mixture, project, relight};
+    use gilo_prt::transport::{Transport, TransportOptions, compute_transport};
+    use gilo_prt::{Method, PrtScene};
+    let scene = PrtScene::plane_occluders(4, None).unwrap();
+    let opts = TransportOptions { res: 8, bounces: 0, spp: 2, bounce_rays: 8, seed: 7 };
+    let run = compute_transport(&scene, &opts, Shard::WHOLE, "test", Some(4), None, &|_| {}).unwrap();
+    let (t, prov) = (Transport::from_set(&run.set).unwrap(), run.set.provenance);
+    let image = sunrise();
+    let fit = fit_env(&image, 40.0, &EnvFitOptions { gaussians: 100, res: 32, iterations: 300, seed: 1 }, &mut |_| {})
+        .unwrap();
+    // The fit's error on the operator's grid.
+    let (g, l) = (gilo_prt::envfit::texel_means(&fit.mixture, 8).unwrap(), octahedral_env(&image, 40.0, 8).unwrap());
+    let err: [f64; 3] =
+        std::array::from_fn(|c| g.iter().zip(&l).map(|(a, b)| (a[c] - b[c]).powi(2)).sum::<f64>().sqrt());
+    let none = FitOptions { iterations: 0, seed: 0 };
+    for method in [Method::Exact, Method::Sh(3)] {
+        let op = project(t.clone(), prov.clone(), method, none, &|_| {}).unwrap();
+        let by_map = relight(&op, &prepare_env(&op, &image, 40.0).unwrap()).unwrap();
+        let by_fit = relight(&op, &prepare_env_mixture(&op, &fit.mixture).unwrap()).unwrap();
+        let (mut diff, mut total) = (0.0, 0.0);
+        for (v, (a, b)) in by_fit.iter().zip(&by_map).enumerate() {
+            for c in 0..3 {
+                diff += (a[c] - b[c]).abs();
+                total += b[c].abs();
+                if method == Method::Exact {
+                    // Cauchy–Schwarz: |Σ T_k (g_k − L_k)| / R² ≤ ‖T‖ ‖g − L‖ / R².
+                    let norm = t.vertex(v).chunks_exact(t.channels).map(|x| (x[c.min(t.channels - 1)] as f64).powi(2));
+                    let bound = norm.sum::<f64>().sqrt() * err[c] / 64.0;
+                    assert!((a[c] - b[c]).abs() <= bound * (1.0 + 1e-9) + 1e-12, "vertex {v}: {a:?} vs {b:?}");
+                }
+            }
+        }
+        assert!(diff / total < 0.05, "{method}: mean relative difference {}", diff / total);
+    }
+}

@@ -249,6 +249,18 @@ impl EnvMap {
     /// the rotation: each output texel is the solid-angle-weighted mean of this map over the
     /// texel's footprint (see the module docs).
     pub fn resample(&self, layout: Layout, width: u32, height: u32) -> Result<EnvMap> {
+        self.resample_turned(layout, width, height, self.rotation_deg)
+    }
+
+    /// This map resampled as [`EnvMap::resample`] into an unturned `layout` map: texel
+    /// directions are world directions, so the rotation is baked into the texels (what a
+    /// consumer that reads texels by their world direction, such as a transport, needs).
+    pub fn resample_in_world(&self, layout: Layout, width: u32, height: u32) -> Result<EnvMap> {
+        self.resample_turned(layout, width, height, 0.0)
+    }
+
+    /// The resampling into a `layout` map turned by `rotation_deg`.
+    fn resample_turned(&self, layout: Layout, width: u32, height: u32, rotation_deg: f64) -> Result<EnvMap> {
         if width == 0 || height == 0 || width > gilo_image::MAX_SIDE || height > gilo_image::MAX_SIDE {
             return Err(GiloError::InvalidArgument(format!(
                 "output size {width}x{height} must be between 1 and {} per side",
@@ -256,7 +268,7 @@ impl EnvMap {
             )));
         }
         let c = self.image.channels;
-        let target = EnvMap::new(Image::zeros(width, height, c), layout)?.with_rotation(self.rotation_deg);
+        let target = EnvMap::new(Image::zeros(width, height, c), layout)?.with_rotation(rotation_deg);
         let ratio = (self.image.width as f64 * self.image.height as f64) / (width as f64 * height as f64);
         let m = (2.0 * ratio.sqrt()).ceil().clamp(2.0, 32.0) as usize;
         let (w, h) = (width as f64, height as f64);
@@ -284,7 +296,7 @@ impl EnvMap {
                 }
             }
         });
-        EnvMap::new(Image::from_data(width, height, c, data)?, layout).map(|e| e.with_rotation(self.rotation_deg))
+        EnvMap::new(Image::from_data(width, height, c, data)?, layout).map(|e| e.with_rotation(rotation_deg))
     }
 }
 
@@ -362,6 +374,21 @@ mod tests {
         }
         let ratio = oct.integral()[0] / src.integral()[0];
         assert!((ratio - 1.0).abs() < 1e-3, "{ratio}");
+    }
+
+    #[test]
+    fn resampling_in_world_bakes_the_rotation_into_the_texels() {
+        let f = |d: [f64; 3]| (3.0 + d[0] + 2.0 * d[2]) as f32;
+        let src = map(Layout::Equirect, 256, 128, f).with_rotation(90.0);
+        let world = src.resample_in_world(Layout::Octahedral, 32, 32).unwrap();
+        assert_eq!(world.rotation_deg(), 0.0);
+        for (i, j) in [(3, 3), (16, 10), (28, 25)] {
+            // The texel of world direction d holds the source's radiance in d.
+            let d = world.texel_direction(i, j);
+            let want = src.radiance(d)[0];
+            let got = world.image().get(i, j, 0) as f64;
+            assert!((got - want).abs() < 0.05, "({i},{j}) {got} vs {want}");
+        }
     }
 
     #[test]
