@@ -7,12 +7,15 @@ use crate::prt_report::{ReportArgs, report};
 use clap::{Args, Subcommand};
 use gilo_core::GiloError;
 use gilo_core::io::Shard;
+use gilo_core::io::read_mixture;
 use gilo_image::Image;
 use gilo_prt::csv::write_vertex_csv;
 use gilo_prt::envfit::{EnvFitOptions, EnvTarget, finish_env_fit};
 use gilo_prt::envsample::EnvSampler;
 use gilo_prt::lightmap::bake_lightmap;
-use gilo_prt::operator::{FitOptions, prepare_env, project, read_operator, relight, write_operator};
+use gilo_prt::operator::{
+    FitOptions, PreparedEnv, prepare_env, prepare_env_mixture, project, read_operator, relight, write_operator,
+};
 use gilo_prt::reference::reference_radiance;
 use gilo_prt::scene::{DEFAULT_GROUND_RES, parse_albedo};
 use gilo_prt::transport::{compute_transport, direct_vertices};
@@ -35,8 +38,8 @@ pub enum PrtCommand {
     Reference(ReferenceArgs),
     /// Precomputes a method's coefficients from a transport: exact, sh:n, haar:K, gauss2d:K.
     Project(ProjectArgs),
-    /// Relights with an operator file (a transport or a projection) under an environment map;
-    /// times the relighting apart from the file I/O.
+    /// Relights with an operator file (a transport or a projection) under an environment map or
+    /// a fitted environment mixture (`gilo prt env`); times the relighting apart from the I/O.
     Relight(RelightArgs),
     /// An HTML page comparing the reference with every method: renders, error images, and a
     /// table of floats per vertex, MSE, relative MSE and times.
@@ -185,7 +188,8 @@ pub struct ReferenceArgs {
 /// An environment map and its rotation.
 #[derive(Args, Clone)]
 pub struct EnvArgs {
-    /// Equirectangular environment map (.exr or .hdr; RGB or RGBA).
+    /// Equirectangular environment map (.exr or .hdr; RGB or RGBA); `gilo prt relight` also takes
+    /// a fitted mixture (.json or .safetensors, from `gilo prt env`).
     #[arg(long)]
     pub env: PathBuf,
     /// Degrees added to φ of the map (a turn about +y).
@@ -408,10 +412,22 @@ fn project_cmd(a: ProjectArgs) -> Result<(), GiloError> {
 fn relight_cmd(a: RelightArgs) -> Result<(), GiloError> {
     check_outputs(&a.output, &a.lightmap)?;
     let (scene, name) = a.scene.load()?;
-    let image = a.env.read()?;
+    // A fitted environment mixture (`gilo prt env`) or a map.
+    let mixture = gilo_core::io::Format::from_path(&a.env.env).is_ok();
+    if mixture && a.env.env_rotate != 0.0 {
+        return Err(GiloError::InvalidArgument(
+            "--env-rotate turns a map; a fitted mixture was turned when it was fitted (gilo prt env --env-rotate)"
+                .into(),
+        )
+        .in_file(&a.env.env));
+    }
+    let env = if mixture { EnvSource::Mixture(read_mixture(&a.env.env)?) } else { EnvSource::Map(a.env.read()?) };
     let op = read_operator(&a.operator)?;
     scene.check_hash(&op.scene_hash).map_err(|e| e.in_file(&a.operator))?;
-    let (rgb, env_seconds, relight_seconds) = timed_relight(&op, &image, a.env.env_rotate)?;
+    let (rgb, env_seconds, relight_seconds) = match &env {
+        EnvSource::Map(image) => timed_relight(&op, || prepare_env(&op, image, a.env.env_rotate))?,
+        EnvSource::Mixture(m) => timed_relight(&op, || prepare_env_mixture(&op, m).map_err(|e| e.in_file(&a.env.env)))?,
+    };
     let atlas = write_outputs(&scene, &rgb, &a.output, &a.lightmap)?;
     println!(
         "{}",
@@ -425,16 +441,21 @@ fn relight_cmd(a: RelightArgs) -> Result<(), GiloError> {
     Ok(())
 }
 
-/// Relights `op` under `image`: the radiance, the seconds preparing the environment (SH
-/// projection, octahedral resampling, Haar transform), and the seconds of the per-vertex
-/// products (the median of 5 runs).
+/// The environment of `gilo prt relight`: an equirect map or a fitted mixture.
+enum EnvSource {
+    Map(Image),
+    Mixture(gilo_core::Mixture),
+}
+
+/// Relights `op` under the environment that `prepare` makes: the radiance, the seconds preparing
+/// the environment (SH projection, octahedral resampling, Haar transform), and the seconds of
+/// the per-vertex products (the median of 5 runs).
 pub fn timed_relight(
     op: &gilo_prt::Operator,
-    image: &Image,
-    rotation: f64,
+    prepare: impl FnOnce() -> Result<PreparedEnv, GiloError>,
 ) -> Result<(Vec<[f64; 3]>, f64, f64), GiloError> {
     let start = Instant::now();
-    let env = prepare_env(op, image, rotation)?;
+    let env = prepare()?;
     let env_seconds = start.elapsed().as_secs_f64();
     let mut rgb = Vec::new();
     let mut times = Vec::new();

@@ -94,7 +94,8 @@ pub fn report(a: ReportArgs) -> Result<(), GiloError> {
     for (k, path) in a.operator.iter().enumerate() {
         let op = read_operator(path)?;
         scene.check_hash(&op.scene_hash).map_err(|e| e.in_file(path))?;
-        let (rgb, env_seconds, relight_seconds) = timed_relight(&op, &image, a.env.env_rotate)?;
+        let (rgb, env_seconds, relight_seconds) =
+            timed_relight(&op, || gilo_prt::operator::prepare_env(&op, &image, a.env.env_rotate))?;
         let (mse, rel_mse) = errors(&rgb, &reference);
         let method = op.method().to_string();
         renders.push((method.clone(), draw(&as_f32(&rgb), &format!("method{k}.png"))?));

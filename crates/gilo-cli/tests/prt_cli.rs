@@ -153,3 +153,58 @@ fn prt_rejects_bad_input_with_exit_2_naming_the_file() {
         cases.iter().map(|(a, n)| (a.iter().map(String::as_str).collect(), *n)).collect();
     assert_rejected(&cases, &csv, &d);
 }
+
+/// `gilo prt env`: a shared map fitted, its written mixture's energy inside the square against
+/// the map's, relighting with it, and bad input exiting 2 with the file named, nothing written.
+#[test]
+fn env_fit_keeps_energy_relights_and_rejects_bad_input() {
+    let d = dir("prt-env");
+    let p = |name: &str| d.join(name).display().to_string();
+    let map = concat!(env!("CARGO_MANIFEST_DIR"), "/../../../shared/data/envmaps/studio.exr");
+    let g = p("g.json");
+    let fit = ["prt", "env", map, "--env-rotate", "-20", "--gaussians", "3", "--res", "16", "--iters", "60"];
+    let row = json(&gilo(&[&fit[..], &["-o", &g]].concat()));
+    let m = gilo_core::io::read_mixture(std::path::Path::new(&g)).unwrap();
+    let image = Image::read(std::path::Path::new(map)).unwrap();
+    let energy = gilo_prt::envsample::EnvSampler::new(&image, -20.0).unwrap().integral();
+    let mass = gilo_prt::envfit::mass_in_square(&m).unwrap();
+    for c in 0..3 {
+        let rel = 4.0 * std::f64::consts::PI * mass[c] / energy[c] - 1.0;
+        assert!(rel.abs() < 0.01, "channel {c}: {rel} ({row})");
+    }
+    let provenance = &m.meta["provenance"];
+    assert_eq!(provenance["env_rotate_deg"], -20.0);
+    assert_eq!(provenance["source_lobe"].as_array().unwrap().len(), m.len());
+    assert!(row["stats"]["brightest_distance_texels"].as_f64().unwrap() <= 1.0, "{row}");
+    // Relighting with the mixture.
+    std::fs::write(d.join("tri.obj"), "v 0 0 0\nv 1 0 0\nv 0 0 -1\nf 1 3 2\n").unwrap();
+    let (tri, t, csv) = (p("tri.obj"), p("t.safetensors"), p("v.csv"));
+    json(&gilo(&["prt", "transport", "--mesh", &tri, "--oct-res", "8", "--spp", "1", "-o", &t]));
+    json(&gilo(&["prt", "relight", "--operator", &t, "--mesh", &tri, "--env", &g, "-o", &csv]));
+    assert_eq!(csv_rows(std::path::Path::new(&csv)).len(), 4);
+    // Bad input.
+    Image::from_data(8, 4, 2, vec![1.0; 64]).unwrap().write(&d.join("two.exr")).unwrap();
+    std::fs::write(d.join("junk.exr"), "not an image").unwrap();
+    let out = d.join("out.json");
+    let o = out.display().to_string();
+    let (two, junk, csv2) = (p("two.exr"), p("junk.exr"), p("w.csv"));
+    let (missing, txt, junk_json) = (p("missing.exr"), p("out.txt"), p("junk.json"));
+    std::fs::write(&junk_json, "{").unwrap();
+    let cases: Vec<(Vec<&str>, &str)> = vec![
+        (vec!["prt", "env", &two, "--gaussians", "3", "-o", &o], "two.exr"),
+        (vec!["prt", "env", &junk, "--gaussians", "3", "-o", &o], "junk.exr"),
+        (vec!["prt", "env", &missing, "--gaussians", "3", "-o", &o], "missing.exr"),
+        (vec!["prt", "env", map, "--gaussians", "3", "-o", &txt], "out.txt"),
+        (vec!["prt", "env", map, "--gaussians", "0", "--res", "8", "-o", &o], "lobe budget"),
+        (vec!["prt", "env", map, "--gaussians", "3", "--res", "1", "-o", &o], "grid"),
+    ];
+    assert_rejected(&cases, &out, &d);
+    let cases: Vec<(Vec<&str>, &str)> = vec![
+        (
+            vec!["prt", "relight", "--operator", &t, "--mesh", &tri, "--env", &g, "--env-rotate", "5", "-o", &csv2],
+            "g.json",
+        ),
+        (vec!["prt", "relight", "--operator", &t, "--mesh", &tri, "--env", &junk_json, "-o", &csv2], "junk.json"),
+    ];
+    assert_rejected(&cases, &d.join("w.csv"), &d);
+}
