@@ -10,7 +10,7 @@
 //!   (luminance importance sampling with MIS), with its standard error.
 //! - [`sh`], [`haar`], [`gauss2d`], [`operator`]: the baselines (SH, Haar top-K, per-vertex
 //!   2D Gaussians), their projection, files and relighting.
-//! - [`streams`]: the per-vertex seeded random streams.
+//! - [`streams`]: the per-vertex seeded random streams; [`synthetic_env`]: unseen test maps.
 //! - [`csv`]: the per-vertex CSV interface; [`lightmap`]: per-vertex results baked into an atlas.
 
 pub mod csv;
@@ -24,6 +24,7 @@ pub mod reference;
 pub mod scene;
 pub mod sh;
 pub mod streams;
+pub mod synthetic_env;
 pub mod texels;
 pub mod transport;
 

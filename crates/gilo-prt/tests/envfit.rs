@@ -10,67 +10,11 @@ use gilo_prt::envfit::{
     EnvFitOptions, box_masses, fit_env, fold_distance_texels, fold_into_square, mass_in_square, octahedral_folding,
 };
 use gilo_prt::envsample::EnvSampler;
-use gilo_scene::directions::{equirect_direction, square_to_sphere};
+use gilo_prt::synthetic_env::{interior, night_sky, sunrise};
+use gilo_scene::directions::square_to_sphere;
 use std::f64::consts::PI;
 
 const MAPS: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../../../shared/data/envmaps");
-
-/// A W×H equirect map from a radiance function of the direction (pixel centres).
-fn equirect(w: u32, h: u32, f: impl Fn([f64; 3], u32, u32) -> [f32; 3]) -> Image {
-    let data = (0..h)
-        .flat_map(|j| (0..w).map(move |i| (i, j)))
-        .flat_map(|(i, j)| f(equirect_direction(i, j, w, h, 0.0), i, j));
-    Image::from_data(w, h, 3, data.collect()).unwrap()
-}
-
-/// A dim blue-black sky with 20 single-pixel stars of different colours and brightnesses.
-fn night_sky() -> Image {
-    let (w, h) = (128, 64);
-    let mut rng = Rng::new(3);
-    let stars: Vec<(u32, u32, [f32; 3])> = (0..20)
-        .map(|k| {
-            let b = rng.uniform(20.0, 400.0) as f32;
-            let colour = [[1.0, 0.6, 0.3], [0.5, 0.7, 1.0], [1.0, 1.0, 0.9], [0.9, 0.3, 0.2]][k % 4];
-            (rng.below(w as usize) as u32, rng.below(h as usize / 2) as u32 + 2, colour.map(|c| c * b))
-        })
-        .collect();
-    equirect(w, h, |d, i, j| {
-        let sky = [0.004, 0.006, 0.015].map(|c| c * (1.0 + d[1].max(0.0) as f32));
-        stars.iter().find(|s| (s.0, s.1) == (i, j)).map_or(sky, |s| s.2)
-    })
-}
-
-/// A warm sun low on the horizon right on the equirect seam (φ = 0: the map's left and right
-/// edges), with a glow, over an orange-to-blue sky and a dark ground.
-fn sunrise() -> Image {
-    let sun = [0.985f64.sqrt() * 1.0, 0.12, 0.0];
-    let n = (sun[0] * sun[0] + sun[1] * sun[1]).sqrt();
-    let sun = [sun[0] / n, sun[1] / n, 0.0];
-    equirect(128, 64, |d, _, _| {
-        let c = d[0] * sun[0] + d[1] * sun[1] + d[2] * sun[2];
-        let glow = (30.0 * (c - 1.0)).exp() as f32;
-        let disc = if c > (0.035f64).cos() { 3000.0 } else { 0.0 };
-        let up = d[1].max(0.0) as f32;
-        let sky = if d[1] > 0.0 { [0.9 - 0.6 * up, 0.5 - 0.1 * up, 0.3 + 0.6 * up] } else { [0.05, 0.04, 0.03] };
-        [0, 1, 2].map(|k| sky[k] + glow * [20.0, 9.0, 3.0][k] + disc * [1.0, 0.8, 0.5][k])
-    })
-}
-
-/// An interior: dim warm walls, a bright white ceiling panel, a blue window on one side.
-fn interior() -> Image {
-    equirect(128, 64, |d, _, _| {
-        let wall = [0.3, 0.25, 0.2];
-        if d[1] > 0.9 {
-            [40.0, 38.0, 35.0]
-        } else if d[0] > 0.8 && d[1].abs() < 0.4 {
-            [3.0, 5.0, 9.0]
-        } else if d[1] < -0.3 {
-            [0.1, 0.08, 0.06]
-        } else {
-            wall
-        }
-    })
-}
 
 /// The shared map downsampled (box) to 256×128.
 fn shared(name: &str) -> Image {
@@ -124,7 +68,9 @@ fn gaussian_pair(rng: &mut Rng) -> (f64, f64) {
 
 #[test]
 fn unseen_synthetic_maps_keep_energy_and_the_brightest_direction() {
-    for (name, image) in [("night", night_sky()), ("sunrise", sunrise()), ("interior", interior())] {
+    for (name, image) in
+        [("night", night_sky().unwrap()), ("sunrise", sunrise().unwrap()), ("interior", interior().unwrap())]
+    {
         for n in [3, 20, 100] {
             check_fit(name, &image, 0.0, n, 32, 300);
         }
@@ -209,7 +155,7 @@ fn relighting_with_the_fitted_mixture_matches_the_map_within_the_fit_error() {
     let opts = TransportOptions { res: 8, bounces: 0, spp: 2, bounce_rays: 8, seed: 7 };
     let run = compute_transport(&scene, &opts, Shard::WHOLE, "test", Some(4), None, &|_| {}).unwrap();
     let (t, prov) = (Transport::from_set(&run.set).unwrap(), run.set.provenance);
-    let image = sunrise();
+    let image = sunrise().unwrap();
     let fit = fit_env(&image, 40.0, &EnvFitOptions { gaussians: 100, res: 32, iterations: 300, seed: 1 }, &mut |_| {})
         .unwrap();
     // The fit's error on the operator's grid.
