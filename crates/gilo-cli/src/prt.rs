@@ -10,7 +10,7 @@ use gilo_core::io::Shard;
 use gilo_core::io::read_mixture;
 use gilo_image::Image;
 use gilo_prt::csv::write_vertex_csv;
-use gilo_prt::envfit::{EnvFitOptions, EnvTarget, finish_env_fit};
+use gilo_prt::envfit::{EnvFitOptions, EnvTarget, finish_env_fit, refine_linear};
 use gilo_prt::envsample::EnvSampler;
 use gilo_prt::lightmap::bake_lightmap;
 use gilo_prt::operator::{
@@ -63,9 +63,12 @@ pub struct EnvFitArgs {
     /// Octahedral fit grid R (R×R texels).
     #[arg(long, default_value_t = gilo_prt::envfit::DEFAULT_RES)]
     res: usize,
-    /// Fitter iterations.
+    /// Fitter iterations under the tone-mapped loss.
     #[arg(long, default_value_t = gilo_prt::envfit::DEFAULT_ITERATIONS)]
     iters: usize,
+    /// Further iterations under the linear L2 loss (lobes move to where the energy is).
+    #[arg(long, default_value_t = gilo_prt::envfit::DEFAULT_LINEAR_ITERATIONS)]
+    linear_iters: usize,
     /// Seed of every random choice.
     #[arg(long, default_value_t = 1)]
     seed: u64,
@@ -470,7 +473,13 @@ pub fn timed_relight(
 
 fn env_fit(a: EnvFitArgs) -> Result<(), GiloError> {
     gilo_core::io::Format::from_path(&a.output)?;
-    let options = EnvFitOptions { gaussians: a.gaussians, res: a.res, iterations: a.iters, seed: a.seed };
+    let options = EnvFitOptions {
+        gaussians: a.gaussians,
+        res: a.res,
+        iterations: a.iters,
+        linear_iterations: a.linear_iters,
+        seed: a.seed,
+    };
     let image = EnvArgs { env: a.map.clone(), env_rotate: a.env_rotate }.read()?;
     let target = EnvTarget::new(&image, a.env_rotate, a.res).map_err(|e| e.in_file(&a.map))?;
     tracing::info!(map = %a.map.display(), res = a.res, gaussians = a.gaussians, "fitting the environment");
@@ -478,7 +487,12 @@ fn env_fit(a: EnvFitArgs) -> Result<(), GiloError> {
     config.checkpoint_every = 200;
     let (fitter, seconds) = crate::fit::run_with_checkpoints(&target.slicer, &config, a.backend, &a.output, a.resume)?;
     let start = Instant::now();
-    let fit = finish_env_fit(&target, &fitter.mixture()?)?;
+    let bar = progress_bar(a.linear_iters as u64);
+    bar.set_message("linear refinement");
+    let refined =
+        refine_linear(&target, &fitter.mixture()?, &options, &mut |i| bar.set_position((i - a.iters) as u64))?;
+    bar.finish_and_clear();
+    let fit = finish_env_fit(&target, &refined)?;
     let seconds = seconds + start.elapsed().as_secs_f64();
     tracing::info!(lobes = fit.stats.lobes, rel_l2 = fit.stats.rel_l2, "solved the weights in linear radiance");
     let mut mixture = fit.mixture.clone();

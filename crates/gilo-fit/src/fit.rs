@@ -262,7 +262,25 @@ impl<'a> Fitter<'a> {
         config.check()?;
         let mut rng = Rng::new(config.seed);
         let m = initial_mixture(slicer, config.initial_lobes(), config.tone, &mut rng)?;
-        let params = Params::from_mixture(&m)?;
+        Self::starting_from(slicer, config, &m, rng, backend)
+    }
+
+    /// A fit that starts from `m` (e.g. a refinement of an earlier fit under another loss), with
+    /// a new optimiser and the generator seeded by `config.seed`.
+    pub fn from_mixture(slicer: &'a dyn Slicer, config: FitConfig, m: &Mixture, backend: Backend) -> Result<Self> {
+        config.check()?;
+        let rng = Rng::new(config.seed);
+        Self::starting_from(slicer, config, m, rng, backend)
+    }
+
+    fn starting_from(
+        slicer: &'a dyn Slicer,
+        config: FitConfig,
+        m: &Mixture,
+        rng: Rng,
+        backend: Backend,
+    ) -> Result<Self> {
+        let params = Params::from_mixture(m)?;
         let adam = new_adam(&config, &params)?;
         let n = params.len();
         let state = FitState {

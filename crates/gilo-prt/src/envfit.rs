@@ -13,6 +13,10 @@
 //!    lobe on an edge continues across it instead of meeting a wall, and the mass it spills out
 //!    of the square comes back in through its image. The maps are `x ↦ ±x + o`, so an image has
 //!    the lobe's covariance and the backward pass is the chain rule through a sign.
+//!
+//!    2b. The fit continues from there under the linear L2 loss ([`refine_linear`]): the log
+//!    curve spreads the lobes over the whole sky, but relighting integrates linear radiance,
+//!    so the lobes then move to where the energy is (the stars of a night sky, a lamp).
 //! 3. The means are folded back into the square ([`fold_into_square`]; the model is unchanged)
 //!    and each lobe's design column is computed **exactly**: its texel means on the R×R grid, the
 //!    lobe and its images integrated over every texel ([`box_mass`]), so that the column sums to
@@ -34,7 +38,7 @@ use crate::operator::octahedral_env;
 use gilo_core::quadrature::gauss_legendre;
 use gilo_core::{GiloError, Mixture, Result};
 use gilo_fit::curve::erfc;
-use gilo_fit::fit::{Budget, FitConfig, Fitter};
+use gilo_fit::fit::{Budget, FitConfig, Fitter, Objective};
 use gilo_fit::slice::{Folding, PointMap, SliceSpec, slice_forward};
 use gilo_fit::slicer::ImageSlicer;
 use gilo_fit::tone::Tone;
@@ -48,8 +52,11 @@ use std::f64::consts::PI;
 /// Default octahedral fit grid R (R×R texels).
 pub const DEFAULT_RES: usize = 64;
 
-/// Default iterations of the fit.
+/// Default iterations of the fit under the tone-mapped loss.
 pub const DEFAULT_ITERATIONS: usize = 1000;
+
+/// Default iterations of the linear refinement ([`refine_linear`]).
+pub const DEFAULT_LINEAR_ITERATIONS: usize = 400;
 
 /// The point maps that glue the octahedral square's edges (module docs): the half-turns about
 /// the four edge midpoints and the four diagonal translations, with window `[0, 1]²`.
@@ -211,8 +218,10 @@ pub struct EnvFitOptions {
     pub gaussians: usize,
     /// Fit grid R.
     pub res: usize,
-    /// Fitter iterations.
+    /// Fitter iterations under the tone-mapped loss.
     pub iterations: usize,
+    /// Further iterations under the linear L2 loss ([`refine_linear`]).
+    pub linear_iterations: usize,
     /// Seed.
     pub seed: u64,
 }
@@ -220,7 +229,13 @@ pub struct EnvFitOptions {
 impl EnvFitOptions {
     /// N lobes with the default grid, iterations and seed.
     pub fn new(gaussians: usize) -> Self {
-        Self { gaussians, res: DEFAULT_RES, iterations: DEFAULT_ITERATIONS, seed: 1 }
+        Self {
+            gaussians,
+            res: DEFAULT_RES,
+            iterations: DEFAULT_ITERATIONS,
+            linear_iterations: DEFAULT_LINEAR_ITERATIONS,
+            seed: 1,
+        }
     }
 
     /// The fitter's configuration: `gilo fit image`'s defaults for HDR input, N lobes.
@@ -289,6 +304,7 @@ impl EnvFit {
             "env_rotate_deg": rotation_deg,
             "gaussians": options.gaussians,
             "iterations": options.iterations,
+            "linear_iterations": options.linear_iterations,
             "seed": options.seed,
             "domain": [0.0, 0.0, 1.0, 1.0],
             "layout": "equal-area octahedral square, dω = 4π ds dt; g(s, t) = L(ω(s, t)) RGB",
@@ -327,6 +343,29 @@ impl EnvTarget {
     }
 }
 
+/// Step 2b (module docs): the fit continued from `m` for `options.linear_iterations` under the
+/// linear L2 loss, calling `progress` with the iterations done (of both stages).
+pub fn refine_linear(
+    target: &EnvTarget,
+    m: &Mixture,
+    options: &EnvFitOptions,
+    progress: &mut dyn FnMut(usize),
+) -> Result<Mixture> {
+    if options.linear_iterations == 0 {
+        return Ok(m.clone());
+    }
+    let config = FitConfig {
+        tone: Tone::Linear,
+        objective: Objective::L2,
+        iterations: options.linear_iterations,
+        ..options.config()
+    };
+    let mut fitter = Fitter::from_mixture(&target.slicer, config, m, gilo_raster::render::Backend::Cpu)?;
+    let stop = std::sync::atomic::AtomicBool::new(false);
+    fitter.run(None, &stop, &mut |p| progress(options.iterations + p.iteration))?;
+    fitter.mixture()
+}
+
 /// Fits an equirect map (module docs), calling `progress` with every iteration done.
 pub fn fit_env(
     image: &Image,
@@ -338,7 +377,8 @@ pub fn fit_env(
     let mut fitter = Fitter::new(&target.slicer, options.config(), gilo_raster::render::Backend::Cpu)?;
     let stop = std::sync::atomic::AtomicBool::new(false);
     fitter.run(None, &stop, &mut |p| progress(p.iteration))?;
-    finish_env_fit(&target, &fitter.mixture()?)
+    let m = refine_linear(&target, &fitter.mixture()?, options, progress)?;
+    finish_env_fit(&target, &m)
 }
 
 /// The least fraction of its lobe's mass that a fold image must bring into the square to be

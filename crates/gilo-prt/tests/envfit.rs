@@ -23,7 +23,7 @@ fn shared(name: &str) -> Image {
 }
 
 fn check_fit(name: &str, image: &Image, rotation: f64, gaussians: usize, res: usize, iterations: usize) {
-    let options = EnvFitOptions { gaussians, res, iterations, seed: 1 };
+    let options = EnvFitOptions { gaussians, res, iterations, linear_iterations: iterations / 2, seed: 1 };
     let fit = fit_env(image, rotation, &options, &mut |_| {}).unwrap();
     let s = &fit.stats;
     // The energy by an independent route: the map's exact integral against the written
@@ -156,8 +156,13 @@ fn relighting_with_the_fitted_mixture_matches_the_map_within_the_fit_error() {
     let run = compute_transport(&scene, &opts, Shard::WHOLE, "test", Some(4), None, &|_| {}).unwrap();
     let (t, prov) = (Transport::from_set(&run.set).unwrap(), run.set.provenance);
     let image = sunrise().unwrap();
-    let fit = fit_env(&image, 40.0, &EnvFitOptions { gaussians: 100, res: 32, iterations: 300, seed: 1 }, &mut |_| {})
-        .unwrap();
+    let fit = fit_env(
+        &image,
+        40.0,
+        &EnvFitOptions { gaussians: 100, res: 32, iterations: 300, linear_iterations: 150, seed: 1 },
+        &mut |_| {},
+    )
+    .unwrap();
     // The fit's error on the operator's grid.
     let (g, l) = (gilo_prt::envfit::texel_means(&fit.mixture, 8).unwrap(), octahedral_env(&image, 40.0, 8).unwrap());
     let err: [f64; 3] =
