@@ -195,7 +195,7 @@ impl SliceSpec {
             m.offset.len() != f || m.offset.iter().any(|v| !v.is_finite()) || (m.sign != 1.0 && m.sign != -1.0)
         };
         if folding.window.len() != f
-            || folding.window.iter().any(|w| !(w[0] < w[1]))
+            || folding.window.iter().any(|w| w[0].partial_cmp(&w[1]) != Some(std::cmp::Ordering::Less))
             || folding.maps.iter().any(bad_map)
         {
             return Err(GiloError::InvalidArgument(format!(

@@ -163,12 +163,11 @@ mod tests {
             for col in 0..=k {
                 let piv = (col..=k).max_by(|&p, &q| mat[p][col].abs().total_cmp(&mat[q][col].abs())).unwrap();
                 mat.swap(col, piv);
-                for r in 0..=k {
+                let pivot = mat[col].clone();
+                for (r, row) in mat.iter_mut().enumerate() {
                     if r != col {
-                        let f = mat[r][col] / mat[col][col];
-                        for c in col..k + 2 {
-                            mat[r][c] -= f * mat[col][c];
-                        }
+                        let f = row[col] / pivot[col];
+                        row[col..].iter_mut().zip(&pivot[col..]).for_each(|(x, p)| *x -= f * p);
                     }
                 }
             }
