@@ -3,7 +3,7 @@
 //! `4π ∫∫_{[0,1]²} g ds dt` equal to the map's `∫ L dω` per channel.
 //!
 //! 1. The equirect map (turned by the rotation) is resampled to R×R octahedral texel means
-//!    ([`EnvMap::resample`]): the fit grid, where the equirect left/right seam does not exist.
+//!    ([`gilo_scene::EnvMap::resample_in_world`], in world directions): the fit grid, where the equirect left/right seam does not exist.
 //! 2. gilo-fit's [`Fitter`] fits N lobes to that image with the defaults of `gilo fit image` for
 //!    HDR input (log1p tone, L1 + D-SSIM, its linear energy anchor, peak seeding), on a
 //!    **folded** slice: the square's edges are glued as the sphere glues them, each edge onto
@@ -19,7 +19,7 @@
 //!    so the lobes then move to where the energy is (the stars of a night sky, a lamp).
 //! 3. The means are folded back into the square ([`fold_into_square`]; the model is unchanged)
 //!    and each lobe's design column is computed **exactly**: its texel means on the R×R grid, the
-//!    lobe and its images integrated over every texel ([`box_mass`]), so that the column sums to
+//!    lobe and its images integrated over every texel ([`box_masses`]), so that the column sums to
 //!    the lobe's mass inside the square.
 //! 4. The weights are solved again in linear radiance, per channel: non-negative least squares on
 //!    the fit grid with the energy as an equality constraint
