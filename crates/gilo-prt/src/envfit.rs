@@ -2,8 +2,9 @@
 //! square whose value is the radiance, `g(s, t) = L(ω(s, t))`, RGB, with its energy
 //! `4π ∫∫_{[0,1]²} g ds dt` equal to the map's `∫ L dω` per channel.
 //!
-//! 1. The equirect map (turned by the rotation) is resampled to R×R octahedral texel means
-//!    ([`gilo_scene::EnvMap::resample_in_world`], in world directions): the fit grid, where the equirect left/right seam does not exist.
+//! 1. The equirect map (turned by the rotation) is resampled to R×R octahedral texel means in
+//!    world directions ([`gilo_scene::EnvMap::resample_in_world`]): the fit grid, where the
+//!    equirect left/right seam does not exist.
 //! 2. gilo-fit's [`Fitter`] fits N lobes to that image with the defaults of `gilo fit image` for
 //!    HDR input (log1p tone, L1 + D-SSIM, its linear energy anchor, peak seeding), on a
 //!    **folded** slice: the square's edges are glued as the sphere glues them, each edge onto
