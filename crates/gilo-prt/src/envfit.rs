@@ -27,12 +27,14 @@
 //!    ([`gilo_fit::weights::nonnegative_weights_with_mass`]). The tone-mapped loss of step 2
 //!    under-weights a night sky's few bright pixels; this step cannot, and the constraint holds
 //!    to rounding, so energy and colour are kept on every map.
+//! 5. The map's brightest texel is made the fit's, by a compact lobe there if need be (see
+//!    [`finish_env_fit`]).
 //!
 //! **The written mixture** is plain: the lobes and their images that bring at least
-//! [`IMAGE_MASS`] of the lobe into the square, all as
-//! ordinary 2D Gaussians, so any reader evaluates `g` on `[0, 1]²` by summing them and its mass
-//! inside the square is the energy ([`mass_in_square`]). `meta.provenance.source_lobe` names
-//! each lobe's fitted lobe.
+//! [`IMAGE_MASS`] of the lobe into the square, all as ordinary 2D Gaussians, so any reader
+//! evaluates `g` on `[0, 1]²` by summing them and its mass inside the square is the energy
+//! ([`mass_in_square`]; the unbounded mass `Σ w` is larger, as images lie partly outside).
+//! `meta.provenance.source_lobe` names each lobe's fitted lobe.
 
 use crate::envsample::{EnvSampler, luminance};
 use crate::operator::octahedral_env;
@@ -481,7 +483,7 @@ fn lift_peak(target: &EnvTarget, solved: &mut Solved, pin: usize, peak: (usize, 
     for _ in 0..8 {
         let fit = grid(&solved.columns, res, &|i| solved.weights[i]);
         let q = brightest(&fit, res);
-        if fold_distance_texels(peak, q, res) <= 1.0 || own <= 0.0 {
+        if q == peak || own <= 0.0 {
             return;
         }
         let gap = luminance(fit[q.1 * res + q.0]) - luminance(fit[p]);
@@ -507,8 +509,9 @@ fn lift_peak(target: &EnvTarget, solved: &mut Solved, pin: usize, peak: (usize, 
 /// Steps 3–4 of the module docs on a fitted mixture: fold the means into the square, compute the
 /// exact design columns, solve the weights in linear radiance under the energy, expand the images.
 ///
-/// **The brightest direction is pinned:** if the solved fit's brightest texel lies more than one
-/// texel (across the folds) from the map's, the lobe of least energy is replaced by a compact one
+/// **The brightest direction is pinned:** if the solved fit's brightest texel is not the map's
+/// (the issue allows one texel; this keeps a margin for other ways of measuring it, such as point
+/// values at the texel centres), the lobe of least energy is replaced by a compact one
 /// at the map's brightest texel, with the variance of the texel's own box (`σ = 1/(√12 R)`), and
 /// the weights are solved again. A sun smaller than a texel is then one lobe there, as the
 /// fitter's peak seeding starts it, whatever the optimiser made of it under the tone curve.
@@ -519,7 +522,7 @@ pub fn finish_env_fit(target: &EnvTarget, fitted: &Mixture) -> Result<EnvFit> {
     let mut solved = solve(target, &fitted)?;
     let misses = |s: &Solved| {
         let b = brightest(&grid(&s.columns, res, &|i| s.weights[i]), res);
-        fold_distance_texels(brightest_map, b, res) > 1.0
+        b != brightest_map
     };
     let mut pinned = false;
     if misses(&solved) && !fitted.is_empty() {
