@@ -176,6 +176,20 @@ fn env_fit_keeps_energy_relights_and_rejects_bad_input() {
     assert_eq!(provenance["env_rotate_deg"], -20.0);
     assert_eq!(provenance["source_lobe"].as_array().unwrap().len(), m.len());
     assert!(row["stats"]["brightest_distance_texels"].as_f64().unwrap() <= 1.0, "{row}");
+    // The same lobes on one thread.
+    let g1 = p("g1.json");
+    let one = std::process::Command::new(env!("CARGO_BIN_EXE_gilo"))
+        .args([&fit[..], &["-o", &g1]].concat())
+        .env("RAYON_NUM_THREADS", "1")
+        .env("GILO_LOG", "warn")
+        .output()
+        .unwrap();
+    assert!(one.status.success(), "{}", String::from_utf8_lossy(&one.stderr));
+    let lobes = |path: &str| {
+        let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
+        v["gaussians"].clone()
+    };
+    assert_eq!(lobes(&g), lobes(&g1), "the fit depends on the thread count");
     // Relighting with the mixture.
     std::fs::write(d.join("tri.obj"), "v 0 0 0\nv 1 0 0\nv 0 0 -1\nf 1 3 2\n").unwrap();
     let (tri, t, csv) = (p("tri.obj"), p("t.safetensors"), p("v.csv"));
