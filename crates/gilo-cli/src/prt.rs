@@ -1,20 +1,26 @@
-//! `gilo prt transport|reference|project|relight|report`: precomputed radiance transfer on
+//! `gilo prt transport|reference|project|relight|report|env`: precomputed radiance transfer on
 //! diffuse meshes (gilo-prt): the transport, the Monte Carlo ground truth, the baselines'
-//! projections, relighting, and a comparison page.
+//! projections, relighting, a comparison page, and environment maps fitted as energy-true
+//! mixtures over the octahedral square.
 
 use crate::prt_report::{ReportArgs, report};
 use clap::{Args, Subcommand};
 use gilo_core::GiloError;
 use gilo_core::io::Shard;
+use gilo_core::io::read_mixture;
 use gilo_image::Image;
 use gilo_prt::csv::write_vertex_csv;
+use gilo_prt::envfit::{EnvFitOptions, EnvTarget, finish_env_fit, refine_linear};
 use gilo_prt::envsample::EnvSampler;
 use gilo_prt::lightmap::bake_lightmap;
-use gilo_prt::operator::{FitOptions, prepare_env, project, read_operator, relight, write_operator};
+use gilo_prt::operator::{
+    FitOptions, PreparedEnv, prepare_env, prepare_env_mixture, project, read_operator, relight, write_operator,
+};
 use gilo_prt::reference::reference_radiance;
 use gilo_prt::scene::{DEFAULT_GROUND_RES, parse_albedo};
 use gilo_prt::transport::{compute_transport, direct_vertices};
 use gilo_prt::{Method, PrtScene, SceneOptions, TransportOptions};
+use gilo_raster::render::Backend;
 use gilo_scene::obj_write::write_obj;
 use indicatif::{ProgressBar, ProgressStyle};
 use serde_json::json;
@@ -32,12 +38,49 @@ pub enum PrtCommand {
     Reference(ReferenceArgs),
     /// Precomputes a method's coefficients from a transport: exact, sh:n, haar:K, gauss2d:K.
     Project(ProjectArgs),
-    /// Relights with an operator file (a transport or a projection) under an environment map;
-    /// times the relighting apart from the file I/O.
+    /// Relights with an operator file (a transport or a projection) under an environment map or
+    /// a fitted environment mixture (`gilo prt env`); times the relighting apart from the I/O.
     Relight(RelightArgs),
     /// An HTML page comparing the reference with every method: renders, error images, and a
     /// table of floats per vertex, MSE, relative MSE and times.
     Report(ReportArgs),
+    /// Fits an equirect map as N 2D Gaussians over the equal-area octahedral square (radiance,
+    /// RGB), with each channel's energy 4π∫∫g kept and the brightest direction within a texel.
+    Env(EnvFitArgs),
+}
+
+/// `gilo prt env`.
+#[derive(Args)]
+pub struct EnvFitArgs {
+    /// Equirectangular environment map (.exr or .hdr; RGB or RGBA).
+    map: PathBuf,
+    /// Degrees added to φ of the map (a turn about +y).
+    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
+    env_rotate: f64,
+    /// Lobes N (the paper uses 3, 20, 40 and 100).
+    #[arg(long)]
+    gaussians: usize,
+    /// Octahedral fit grid R (R×R texels).
+    #[arg(long, default_value_t = gilo_prt::envfit::DEFAULT_RES)]
+    res: usize,
+    /// Fitter iterations under the tone-mapped loss.
+    #[arg(long, default_value_t = gilo_prt::envfit::DEFAULT_ITERATIONS)]
+    iters: usize,
+    /// Further iterations under the linear L2 loss (lobes move to where the energy is).
+    #[arg(long, default_value_t = gilo_prt::envfit::DEFAULT_LINEAR_ITERATIONS)]
+    linear_iters: usize,
+    /// Seed of every random choice.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Where the rasteriser runs.
+    #[arg(long, value_enum, default_value_t = Backend::default())]
+    backend: Backend,
+    /// Resume from the checkpoint beside the output.
+    #[arg(long)]
+    resume: bool,
+    /// Output mixture (.json or .safetensors).
+    #[arg(short, long)]
+    output: PathBuf,
 }
 
 /// The scene: a mesh file or a built-in scene, with its ground and albedo.
@@ -148,7 +191,8 @@ pub struct ReferenceArgs {
 /// An environment map and its rotation.
 #[derive(Args, Clone)]
 pub struct EnvArgs {
-    /// Equirectangular environment map (.exr or .hdr; RGB or RGBA).
+    /// Equirectangular environment map (.exr or .hdr; RGB or RGBA); `gilo prt relight` also takes
+    /// a fitted mixture (.json or .safetensors, from `gilo prt env`).
     #[arg(long)]
     pub env: PathBuf,
     /// Degrees added to φ of the map (a turn about +y).
@@ -221,6 +265,7 @@ pub fn run(cmd: PrtCommand) -> Result<(), GiloError> {
         PrtCommand::Project(a) => project_cmd(a),
         PrtCommand::Relight(a) => relight_cmd(a),
         PrtCommand::Report(a) => report(a),
+        PrtCommand::Env(a) => env_fit(a),
     }
 }
 
@@ -370,10 +415,22 @@ fn project_cmd(a: ProjectArgs) -> Result<(), GiloError> {
 fn relight_cmd(a: RelightArgs) -> Result<(), GiloError> {
     check_outputs(&a.output, &a.lightmap)?;
     let (scene, name) = a.scene.load()?;
-    let image = a.env.read()?;
+    // A fitted environment mixture (`gilo prt env`) or a map.
+    let mixture = gilo_core::io::Format::from_path(&a.env.env).is_ok();
+    if mixture && a.env.env_rotate != 0.0 {
+        return Err(GiloError::InvalidArgument(
+            "--env-rotate turns a map; a fitted mixture was turned when it was fitted (gilo prt env --env-rotate)"
+                .into(),
+        )
+        .in_file(&a.env.env));
+    }
+    let env = if mixture { EnvSource::Mixture(read_mixture(&a.env.env)?) } else { EnvSource::Map(a.env.read()?) };
     let op = read_operator(&a.operator)?;
     scene.check_hash(&op.scene_hash).map_err(|e| e.in_file(&a.operator))?;
-    let (rgb, env_seconds, relight_seconds) = timed_relight(&op, &image, a.env.env_rotate)?;
+    let (rgb, env_seconds, relight_seconds) = match &env {
+        EnvSource::Map(image) => timed_relight(&op, || prepare_env(&op, image, a.env.env_rotate))?,
+        EnvSource::Mixture(m) => timed_relight(&op, || prepare_env_mixture(&op, m).map_err(|e| e.in_file(&a.env.env)))?,
+    };
     let atlas = write_outputs(&scene, &rgb, &a.output, &a.lightmap)?;
     println!(
         "{}",
@@ -387,16 +444,21 @@ fn relight_cmd(a: RelightArgs) -> Result<(), GiloError> {
     Ok(())
 }
 
-/// Relights `op` under `image`: the radiance, the seconds preparing the environment (SH
-/// projection, octahedral resampling, Haar transform), and the seconds of the per-vertex
-/// products (the median of 5 runs).
+/// The environment of `gilo prt relight`: an equirect map or a fitted mixture.
+enum EnvSource {
+    Map(Image),
+    Mixture(gilo_core::Mixture),
+}
+
+/// Relights `op` under the environment that `prepare` makes: the radiance, the seconds preparing
+/// the environment (SH projection, octahedral resampling, Haar transform), and the seconds of
+/// the per-vertex products (the median of 5 runs).
 pub fn timed_relight(
     op: &gilo_prt::Operator,
-    image: &Image,
-    rotation: f64,
+    prepare: impl FnOnce() -> Result<PreparedEnv, GiloError>,
 ) -> Result<(Vec<[f64; 3]>, f64, f64), GiloError> {
     let start = Instant::now();
-    let env = prepare_env(op, image, rotation)?;
+    let env = prepare()?;
     let env_seconds = start.elapsed().as_secs_f64();
     let mut rgb = Vec::new();
     let mut times = Vec::new();
@@ -407,4 +469,38 @@ pub fn timed_relight(
     }
     times.sort_by(f64::total_cmp);
     Ok((rgb, env_seconds, times[2]))
+}
+
+fn env_fit(a: EnvFitArgs) -> Result<(), GiloError> {
+    gilo_core::io::Format::from_path(&a.output)?;
+    let options = EnvFitOptions {
+        gaussians: a.gaussians,
+        res: a.res,
+        iterations: a.iters,
+        linear_iterations: a.linear_iters,
+        seed: a.seed,
+    };
+    let image = EnvArgs { env: a.map.clone(), env_rotate: a.env_rotate }.read()?;
+    let target = EnvTarget::new(&image, a.env_rotate, a.res).map_err(|e| e.in_file(&a.map))?;
+    tracing::info!(map = %a.map.display(), res = a.res, gaussians = a.gaussians, "fitting the environment");
+    let mut config = options.config();
+    config.checkpoint_every = 200;
+    let (fitter, seconds) = crate::fit::run_with_checkpoints(&target.slicer, &config, a.backend, &a.output, a.resume)?;
+    let start = Instant::now();
+    let bar = progress_bar(a.linear_iters as u64);
+    bar.set_message("linear refinement");
+    let refined =
+        refine_linear(&target, &fitter.mixture()?, &options, &mut |i| bar.set_position((i - a.iters) as u64))?;
+    bar.finish_and_clear();
+    let fit = finish_env_fit(&target, &refined)?;
+    let seconds = seconds + start.elapsed().as_secs_f64();
+    tracing::info!(lobes = fit.stats.lobes, rel_l2 = fit.stats.rel_l2, "solved the weights in linear radiance");
+    let mut mixture = fit.mixture.clone();
+    mixture
+        .meta
+        .insert("provenance".into(), fit.provenance(&a.map.display().to_string(), a.env_rotate, &options, seconds));
+    gilo_core::io::write_mixture(&a.output, &mixture)?;
+    let _ = std::fs::remove_file(gilo_fit::fit::checkpoint_path(&a.output));
+    println!("{}", json!({"stats": fit.stats, "seconds": seconds}));
+    Ok(())
 }
