@@ -8,7 +8,7 @@ use gilo_core::{CullPolicy, GiloError, Mixture};
 use gilo_fit::fit::{Budget, FitConfig, Objective, checkpoint_path};
 use gilo_image::Filter;
 use gilo_poisson::boundary::{SpanValues, read_boundary};
-use gilo_poisson::harmonic::{self, Harmonic};
+use gilo_poisson::harmonic::{self, CHECK_INSET, CHECK_SAMPLES, Harmonic};
 use gilo_poisson::kernel::{DISK_RECIPE, finish_kernel, fit_config, kernel_domain, kernel_slicer};
 use gilo_poisson::reference::{ReferenceSpec, harmonic_measure_part};
 use gilo_poisson::solve::{DEFAULT_BUDGET, SolveSettings, Solver};
@@ -158,8 +158,9 @@ pub struct SolveArgs {
     /// The paper's K-σ overlap test.
     #[arg(long, allow_hyphen_values = true)]
     cull_sigma: Option<f64>,
-    /// The rasteriser's global error budget ε: ∫|u − u_ε| ≤ ε Σ|w| over the output lobes, with
-    /// light, wide lobes cut hard or dropped (0 keeps every footprint whole).
+    /// The rasteriser's global error budget ε: ∫|K[g] − K_ε[g]| ≤ ε Σ|w| over the output lobes
+    /// (before the division by the unit response), with light, wide lobes cut hard or dropped
+    /// (0 keeps every footprint whole).
     #[arg(long, default_value_t = DEFAULT_BUDGET, allow_hyphen_values = true)]
     budget: f64,
     /// Leave u unnormalised: skip the division by the kernel's unit response K[1] that makes
@@ -184,14 +185,14 @@ pub struct CheckArgs {
     #[arg(long, default_value = "128x128,256x256")]
     sizes: String,
     /// Boundary samples `z = (k + ½)/n` of each function (fitted as a CSV is).
-    #[arg(long, default_value_t = 1024)]
+    #[arg(long, default_value_t = CHECK_SAMPLES)]
     samples: usize,
     /// Where the rasteriser runs.
     #[arg(long, value_enum, default_value_t = Backend::default())]
     backend: Backend,
     /// Also report the errors over the pixels farther than this (in domain units) from the
     /// boundary, and the mean signed error within it (`rim_bias`).
-    #[arg(long, default_value_t = 0.05)]
+    #[arg(long, default_value_t = CHECK_INSET)]
     inset: f64,
     /// Also write each case's error image `|u − f|` (EXR with a PNG preview) into this folder.
     #[arg(long)]
@@ -208,16 +209,24 @@ fn check(a: CheckArgs) -> Result<(), GiloError> {
     let domain = kernel_domain(&kernel).map_err(|e| e.in_file(&a.kernel))?;
     let sizes: Vec<(u32, u32)> = a.sizes.split(',').map(parse_size).collect::<Result<_, _>>()?;
     let settings = SolveSettings { normalise: !a.no_normalise, ..SolveSettings::exact(a.backend) };
+    // f ≡ 1 is exact by construction once normalised, so it checks the kernel's own unit response.
+    let raw = SolveSettings { normalise: false, ..settings };
+    let solvers = sizes
+        .iter()
+        .map(|&size| Ok((Solver::new(&kernel, &domain, size, &settings)?, Solver::new(&kernel, &domain, size, &raw)?)))
+        .collect::<Result<Vec<_>, GiloError>>()?;
     for (k, f) in Harmonic::ALL.into_iter().enumerate() {
-        for &(w, h) in &sizes {
-            let c = harmonic::check(&kernel, &domain, f, (w, h), a.samples, a.inset, &settings)?;
+        for ((w, h), (normalised, unnormalised)) in sizes.iter().copied().zip(&solvers) {
+            let solver = if f == Harmonic::One { unnormalised } else { normalised };
+            let c = harmonic::check(solver, f, a.samples, a.inset)?;
             if let Some(dir) = &a.out {
                 std::fs::create_dir_all(dir).map_err(|e| GiloError::Io(e).in_file(dir))?;
                 write_with_preview(&c.error, &dir.join(format!("error_{k}_{w}x{h}.exr")))?;
             }
             println!(
                 "{}",
-                json!({"function": f.name(), "size": format!("{w}x{h}"), "rel_l2": c.all.rel_l2, "worst_pixel": c.all.worst,
+                json!({"function": f.name(), "size": format!("{w}x{h}"), "normalised": solver.settings().normalise,
+                       "rel_l2": c.all.rel_l2, "worst_pixel": c.all.worst,
                        "inset_rel_l2": c.inset.rel_l2, "inset_worst_pixel": c.inset.worst, "rim_bias": c.rim_bias})
             );
         }
@@ -281,10 +290,10 @@ fn reference(a: ReferenceArgs) -> Result<(), GiloError> {
 /// boundary values no fit sees), normalised solves at 128², or the reference's size if larger.
 fn unseen_error(kernel: &Mixture, domain: &Domain, reference_res: u32, backend: Backend) -> Result<f64, GiloError> {
     let res = reference_res.max(128);
-    let settings = SolveSettings::exact(backend);
+    let solver = Solver::new(kernel, domain, (res, res), &SolveSettings::exact(backend))?;
     let mut worst = 0.0f64;
     for f in Harmonic::ALL.into_iter().filter(|f| *f != Harmonic::One) {
-        worst = worst.max(harmonic::check(kernel, domain, f, (res, res), 1024, 0.05, &settings)?.all.rel_l2);
+        worst = worst.max(harmonic::check(&solver, f, CHECK_SAMPLES, CHECK_INSET)?.all.rel_l2);
     }
     Ok(worst)
 }
@@ -297,6 +306,14 @@ pub fn run(cmd: PoissonCommand) -> Result<(), GiloError> {
             gilo_core::io::Format::from_path(&a.output)?;
             let domain = Domain::load(&a.domain)?;
             let reference = ReferenceVolume::load(&a.reference)?;
+            if reference.z_spans != domain.z_spans() {
+                return Err(GiloError::Format(
+                    "its z spans are not the domain's (a reference of another domain, or of the older boundary \
+                     parameter with one z per point of an open curve): remake it with gilo poisson reference"
+                        .into(),
+                )
+                .in_file(&a.reference));
+            }
             let noise = reference.noise_rel_l2();
             let budget = match crate::fit::budget(a.gaussians, None, a.target_rel_l2, a.max_gaussians)? {
                 Budget::TargetRelL2 { rel_l2, max_lobes } => {
@@ -318,10 +335,13 @@ pub fn run(cmd: PoissonCommand) -> Result<(), GiloError> {
             let slicer = kernel_slicer(&reference)?;
             let (fitter, seconds) = crate::fit::run_with_checkpoints(&slicer, &config, a.backend, &a.output, a.resume)?;
             let (kernel, eval) = finish_kernel(&fitter, &domain, &reference)?;
+            // Measured before the kernel is written; a failure here is reported, not fatal.
+            let unseen = unseen_error(&kernel, &domain, reference.width, a.backend)
+                .map_err(|e| tracing::warn!(error = %e, "could not solve the exact harmonic checks"))
+                .ok();
             write_mixture(&a.output, &kernel)?;
             let _ = std::fs::remove_file(checkpoint_path(&a.output));
-            let unseen = unseen_error(&kernel, &domain, reference.width, a.backend)?;
-            if let Some(target) = a.target_rel_l2
+            if let (Some(target), Some(unseen)) = (a.target_rel_l2, unseen)
                 && unseen > target
             {
                 tracing::warn!(

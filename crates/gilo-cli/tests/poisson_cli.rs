@@ -4,7 +4,7 @@
 
 use gilo_poisson::boundary::{SpanValues, held_out_cases, narrow_spike_cases, spike_cases};
 use gilo_poisson::harmonic::{self, Harmonic};
-use gilo_poisson::solve::{SolveSettings, solve};
+use gilo_poisson::solve::{SolveSettings, Solver, solve};
 use gilo_poisson::{Domain, disk};
 use gilo_raster::render::Backend;
 use std::path::Path;
@@ -103,6 +103,17 @@ fn bad_poisson_input_names_the_file_and_exits_2() {
             },
             "k0.json".into(),
         ),
+        (
+            // A reference of another domain (its z spans differ) is refused before fitting.
+            {
+                let square = path(&d, "square.ref.safetensors");
+                run("poisson reference --domain square --res 8 --z-bins 4 --walks 10 -o", &[&square]);
+                ["poisson", "fit", "--domain", "open-curve", "--reference", &square, "--gaussians", "4", "-o", &out]
+                    .map(String::from)
+                    .to_vec()
+            },
+            "square.ref.safetensors".into(),
+        ),
     ];
     for (args, needle) in cases {
         let args: Vec<&str> = args.iter().map(String::as_str).collect();
@@ -160,10 +171,12 @@ fn shipped_kernels_against_exact_harmonic_solutions() {
         let file = Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("data/poisson_{name}_kernel.safetensors"));
         let kernel = gilo_core::io::read_mixture(&file).unwrap();
         let domain = Domain::builtin(name).unwrap();
+        let settings = SolveSettings::exact(Backend::Cpu);
+        let normalised = Solver::new(&kernel, &domain, (128, 128), &settings).unwrap();
+        let raw = Solver::new(&kernel, &domain, (128, 128), &SolveSettings { normalise: false, ..settings }).unwrap();
         for f in Harmonic::ALL {
             let unit = f == Harmonic::One;
-            let settings = SolveSettings { normalise: !unit, ..SolveSettings::exact(Backend::Cpu) };
-            let c = harmonic::check(&kernel, &domain, f, (128, 128), 1024, 0.05, &settings).unwrap();
+            let c = harmonic::check(if unit { &raw } else { &normalised }, f, 1024, 0.05).unwrap();
             println!(
                 "{name} {}{}: rel L2 {:.4} (worst {:.3}), beyond 0.05: {:.4} (worst {:.3}), rim bias {:+.4}",
                 f.name(),

@@ -133,7 +133,7 @@ pub fn has_sun(image: &Image) -> bool {
     peak > 0.0 && sums.iter().filter(|v| **v > 0.5 * peak).count() <= SUN_MAX_PIXELS
 }
 
-/// Distance (pixels) from the brightest pixel of `image` (domain [0,1]²) to the nearest lobe of
+/// Distance (pixels) from the brightest pixel of `image` (domain `[0,1]²`) to the nearest lobe of
 /// `m` whose largest axis standard deviation is at most `max_sigma_px` pixels.
 pub fn compact_lobe_near_peak(image: &Image, m: &gilo_core::Mixture, max_sigma_px: f64) -> Option<f64> {
     let c = image.channels;

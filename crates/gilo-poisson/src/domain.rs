@@ -69,6 +69,15 @@ struct SegInfo {
     curve: u32,
     /// On an open curve, the index of the same segment on the other face (walked the other way).
     twin: Option<usize>,
+    /// The curve's loop: its first segment and how many there are.
+    ring: (usize, usize),
+}
+
+impl SegInfo {
+    /// The unit normal to the left of the walking direction `a → b`.
+    fn left_normal(&self) -> [f64; 2] {
+        [-(self.b[1] - self.a[1]) / self.len, (self.b[0] - self.a[0]) / self.len]
+    }
 }
 
 /// The closest boundary point to a query point.
@@ -155,7 +164,7 @@ impl Domain {
                 let end_s = if k + 1 == count { start } else { s + len };
                 // Segment k of the way out is segment count − 1 − k of the way back.
                 let twin = (!curve.closed).then_some(first + count - 1 - k);
-                segs.push(SegInfo { a, b, s0: s, len, end_s, curve: c as u32, twin });
+                segs.push(SegInfo { a, b, s0: s, len, end_s, curve: c as u32, twin, ring: (first, count) });
                 s += len;
             }
             debug_assert!(curve.closed || count == 2 * (n - 1));
@@ -260,13 +269,35 @@ impl Domain {
     }
 
     /// The boundary point of `hit` as seen from `p`: on an open curve, the face `p` is on (the
-    /// segment walked with `p` on its left; both faces share the geometry).
+    /// segment walked with `p` on its left; both faces share the geometry). At a vertex, where the
+    /// segments on both sides of it tie, the side is that of the sum of the two segments' left
+    /// normals, so a bend sharper than 90° still gets the right face. A point exactly on the
+    /// curve's line gets the face of the segment the search returned.
     fn boundary_point(&self, p: [f64; 2], hit: crate::bvh::Hit) -> BoundaryPoint {
         let (mut k, mut t) = (hit.seg, hit.t);
         let seg = &self.segs[k];
         if let Some(twin) = seg.twin {
-            let cross = (seg.b[0] - seg.a[0]) * (p[1] - seg.a[1]) - (seg.b[1] - seg.a[1]) * (p[0] - seg.a[0]);
-            if cross < 0.0 {
+            let (first, count) = seg.ring;
+            // The neighbour in walking order at a vertex (none inside the segment).
+            let step = |j: usize, forward: bool| first + (j - first + if forward { 1 } else { count - 1 }) % count;
+            let neighbour = if t >= 1.0 {
+                Some(step(k, true))
+            } else if t <= 0.0 {
+                Some(step(k, false))
+            } else {
+                None
+            };
+            let v = if t >= 1.0 { seg.b } else { seg.a };
+            let mut n = seg.left_normal();
+            if let Some(j) = neighbour {
+                let m = self.segs[j].left_normal();
+                let sum = [n[0] + m[0], n[1] + m[1]];
+                // At a tip the neighbour is the same segment walked back: the normals cancel.
+                if sum[0].hypot(sum[1]) > 1e-9 {
+                    n = sum;
+                }
+            }
+            if (p[0] - v[0]) * n[0] + (p[1] - v[1]) * n[1] < 0.0 {
                 (k, t) = (twin, 1.0 - t);
             }
         }

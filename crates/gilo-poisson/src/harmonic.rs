@@ -6,9 +6,15 @@
 
 use crate::boundary::fit_samples_adaptive;
 use crate::domain::Domain;
-use crate::solve::{SolveSettings, solve};
+use crate::solve::Solver;
 use gilo_core::{Mixture, Result};
 use gilo_image::Image;
+
+/// Boundary samples per function in the checks (fitted as `gilo poisson solve` fits a CSV).
+pub const CHECK_SAMPLES: usize = 1024;
+
+/// Distance from the boundary (domain units) beyond which a check's "inset" errors are taken.
+pub const CHECK_INSET: f64 = 0.05;
 
 /// A harmonic function of the plane (`Δf = 0` everywhere).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -114,18 +120,12 @@ pub struct HarmonicCheck {
     pub error: Image,
 }
 
-/// Solves `f`'s boundary values (from `samples` samples, fitted as a CSV is) with `kernel` on a `W×H` grid and compares with `f` at the pixel centres.
-pub fn check(
-    kernel: &Mixture,
-    domain: &Domain,
-    f: Harmonic,
-    (width, height): (u32, u32),
-    samples: usize,
-    inset: f64,
-    settings: &SolveSettings,
-) -> Result<HarmonicCheck> {
+/// Solves `f`'s boundary values (from `samples` samples, fitted as a CSV is) with `solver` and
+/// compares with `f` at the pixel centres of its grid.
+pub fn check(solver: &Solver<'_>, f: Harmonic, samples: usize, inset: f64) -> Result<HarmonicCheck> {
+    let (domain, (width, height)) = (solver.domain(), solver.size());
     let g = f.boundary_values(domain, samples)?;
-    let u = solve(kernel, &g, domain, (width, height), settings)?.image;
+    let u = solver.solve(&g)?.image;
     let exact = f.exact_image(domain, width, height)?;
     let grid = domain.grid(width, height)?;
     let mask = domain.interior(&grid);

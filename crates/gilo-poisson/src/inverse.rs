@@ -1,6 +1,6 @@
 //! The inverse boundary-value problem (the paper's Fig. 14): with the kernel fixed, optimise the
 //! boundary mixture g so that the solve matches a target u. The solve is normalised by the
-//! kernel's unit response as [`Solver`] normalises it (`u = K[g]/m` with m fixed, so the image
+//! kernel's unit response as [`Solver`](crate::solve::Solver) normalises it (`u = K[g]/m` with m fixed, so the image
 //! gradient is divided by m before the splat's backward pass). It is linear in g's weights,
 //! which start at their least-squares optimum on an even basis of lobes; Adam can then refine every
 //! parameter. The solve is differentiable in closed form; for a kernel lobe (w, μx, μy, Σxx, Σxy, σyy) and an input lobe (v, m, s) with
@@ -21,7 +21,7 @@
 use crate::boundary::{Z_OVERLAP_CUTOFF, split_by_span};
 use crate::domain::Domain;
 use crate::domain::{ZSpan, span_of};
-use crate::solve::{SolveSettings, Solver, normalise, solve_options};
+use crate::solve::{SolveSettings, normalise, solve_options, unit_response};
 use gilo_core::{GiloError, Mixture, Result, linalg};
 use gilo_fit::adam::{Adam, AdamConfig, ParamGroup, Schedule};
 use gilo_fit::loss::{ImageShape, LossKind, Mask, loss};
@@ -81,7 +81,9 @@ pub struct InverseProblem<'a> {
     parts: Vec<Mixture>,
     options: gilo_raster::render::RenderOptions,
     mask: Vec<u8>,
-    /// The kernel's unit response K[1]: solves are normalised as [`Solver`] does.
+    /// The interior pixels (the same as `mask`), where solves are normalised.
+    interior: Vec<bool>,
+    /// The kernel's unit response K[1]: solves are normalised as [`Solver`](crate::solve::Solver) does.
     unit: Image,
 }
 
@@ -90,9 +92,8 @@ impl<'a> InverseProblem<'a> {
     /// response once).
     pub fn new(kernel: &'a Mixture, domain: &Domain, target: &'a Image, k: usize, backend: Backend) -> Result<Self> {
         Self::check(kernel, target, k)?;
-        let settings = SolveSettings::exact(backend);
-        let solver = Solver::new(kernel, domain, (target.width, target.height), &settings)?;
-        let unit = solver.unit_response().map(|(u, _)| u.clone()).expect("exact settings normalise");
+        let size = (target.width, target.height);
+        let unit = unit_response(kernel, domain, size, &SolveSettings::exact(backend))?;
         Self::with_unit(kernel, domain, target, k, backend, unit)
     }
 
@@ -117,14 +118,14 @@ impl<'a> InverseProblem<'a> {
         backend: Backend,
         unit: Image,
     ) -> Result<Self> {
-        Self::check(kernel, target, k)?;
         let spans = domain.z_spans();
         let parts = split_by_span(kernel, &spans, 2)?;
         let lobes = k * 3 * kernel.len();
         let options = solve_options(domain, target.width, target.height, lobes, &SolveSettings::exact(backend))?;
         let grid = domain.grid(target.width, target.height)?;
-        let mask = domain.interior(&grid).into_iter().map(u8::from).collect();
-        Ok(Self { kernel, target, k, spans, parts, options, mask, unit })
+        let interior = domain.interior(&grid);
+        let mask = interior.iter().map(|&b| u8::from(b)).collect();
+        Ok(Self { kernel, target, k, spans, parts, options, mask, interior, unit })
     }
 
     /// The output mixture of parameters `p = [v | m | ρ]`, pair by pair (z-culled), with the
@@ -171,7 +172,7 @@ impl<'a> InverseProblem<'a> {
     pub fn render(&self, p: &[f64]) -> Result<Image> {
         let (out, _, options) = self.forward(p)?;
         let mut image = render_mixture(&out, &options)?;
-        normalise(&mut image, &self.unit);
+        normalise(&mut image, &self.unit, &self.interior);
         Ok(image)
     }
 
@@ -182,12 +183,12 @@ impl<'a> InverseProblem<'a> {
         let (out, pairs, options) = self.forward(p)?;
         let opts = &options;
         let mut img = render_mixture(&out, opts)?;
-        normalise(&mut img, &self.unit);
+        normalise(&mut img, &self.unit, &self.interior);
         let shape = ImageShape { width: target.width as usize, height: target.height as usize, channels: 1 };
         let l = loss(&LossKind::L2, shape, &img.data, &target.data, Some(Mask::U8(&self.mask)))?;
         // u = splat / m with m fixed: ∂L/∂splat = ∂L/∂u / m.
         let mut dimg = Image::from_data(target.width, target.height, 1, l.grad)?;
-        normalise(&mut dimg, &self.unit);
+        normalise(&mut dimg, &self.unit, &self.interior);
         let lg = render_backward(&out, opts, &dimg)?;
         let mut grad = vec![0.0; 3 * k];
         for (o, &Pair { span, kernel: i, input: j, t, delta, a, n }) in pairs.iter().enumerate() {

@@ -3,7 +3,7 @@
 
 use crate::boundary::{SpanValues, fit_samples_adaptive, split_by_span};
 use crate::domain::Domain;
-use gilo_core::{CullPolicy, CullStats, Mixture, Result, ops};
+use gilo_core::{CullPolicy, CullStats, GiloError, Mixture, Result, ops};
 use gilo_image::{Image, MaskImage};
 use gilo_raster::render::{Backend, PatchMask, RenderOptions, render_mixture};
 use std::time::Instant;
@@ -21,8 +21,9 @@ pub struct Solution {
     pub seconds: (f64, f64),
 }
 
-/// The CLI's default rasteriser budget for a solve: 0.1% of the output's Σ|w| in L1, ten times
-/// below the 1–2% the shipped kernels reach against exact solutions.
+/// The CLI's default rasteriser budget for a solve: `∫|K[g] − K_ε[g]| ≤ 10⁻³ Σ|w|` over the
+/// output lobes, before the division by the unit response (≈ 1 inside, at least 0.05); the
+/// demo's culling table measures what it changes in u.
 pub const DEFAULT_BUDGET: f64 = 1e-3;
 
 /// How a solve trades accuracy for speed, and where it splats.
@@ -55,12 +56,7 @@ impl SolveSettings {
     /// Rejects bad culling thresholds and budgets outside (0, 1).
     pub fn check(&self) -> Result<()> {
         self.cull.check()?;
-        match self.budget {
-            Some(e) if !(e > 0.0 && e < 1.0) => {
-                Err(gilo_core::GiloError::InvalidArgument(format!("error budget must be in (0, 1), got {e}")))
-            }
-            _ => Ok(()),
-        }
+        self.budget.map_or(Ok(()), gilo_raster::budget::check_budget)
     }
 }
 
@@ -103,36 +99,53 @@ pub struct Solver<'a> {
     domain: &'a Domain,
     size: (u32, u32),
     settings: SolveSettings,
-    unit: Option<Image>,
-    unit_seconds: f64,
+    /// The unit response and the seconds it took, when normalising.
+    unit: Option<(Image, f64)>,
+    interior: Vec<bool>,
 }
 
 impl<'a> Solver<'a> {
-    /// Checks the settings and, when they normalise, solves unit boundary values once.
+    /// Checks the kernel (one channel) and the settings and, when they normalise, solves unit
+    /// boundary values once.
     pub fn new(kernel: &'a Mixture, domain: &'a Domain, size: (u32, u32), settings: &SolveSettings) -> Result<Self> {
         settings.check()?;
         kernel.kernel_split("the Poisson kernel")?;
-        let mut solver = Self {
-            kernel,
-            domain,
-            size,
-            settings: SolveSettings { normalise: false, ..*settings },
-            unit: None,
-            unit_seconds: 0.0,
-        };
+        if kernel.channels() != 1 {
+            return Err(GiloError::Dimension(format!("a Poisson kernel has one channel, not {}", kernel.channels())));
+        }
+        let interior = domain.interior(&domain.grid(size.0, size.1)?);
+        let mut solver = Self { kernel, domain, size, settings: *settings, unit: None, interior };
         if settings.normalise {
             let start = Instant::now();
-            let unit = solver.solve(&unit_values(domain)?)?.image;
-            solver.unit = Some(unit);
-            solver.unit_seconds = start.elapsed().as_secs_f64();
-            solver.settings.normalise = true;
+            let unit = solver.splat(&unit_values(domain)?)?.image;
+            solver.unit = Some((unit, start.elapsed().as_secs_f64()));
         }
         Ok(solver)
     }
 
     /// The unit response `K[1]` (when normalising) and the seconds it took, once per solver.
     pub fn unit_response(&self) -> Option<(&Image, f64)> {
-        self.unit.as_ref().map(|u| (u, self.unit_seconds))
+        self.unit.as_ref().map(|(u, t)| (u, *t))
+    }
+
+    /// The kernel.
+    pub fn kernel(&self) -> &Mixture {
+        self.kernel
+    }
+
+    /// The domain.
+    pub fn domain(&self) -> &Domain {
+        self.domain
+    }
+
+    /// The output size `(W, H)`.
+    pub fn size(&self) -> (u32, u32) {
+        self.size
+    }
+
+    /// The settings.
+    pub fn settings(&self) -> &SolveSettings {
+        &self.settings
     }
 
     /// Solves for boundary values `g`: `u = Σ_c K_c[g_c]`, span by span (one per boundary curve):
@@ -142,6 +155,17 @@ impl<'a> Solver<'a> {
     /// response. The output holds every span's lobes (unnormalised), and the culling statistics
     /// summed over the spans (also in its `meta.cull`).
     pub fn solve(&self, g: &Mixture) -> Result<Solution> {
+        let mut s = self.splat(g)?;
+        if let Some((unit, _)) = &self.unit {
+            let start = Instant::now();
+            normalise(&mut s.image, unit, &self.interior);
+            s.seconds.1 += start.elapsed().as_secs_f64();
+        }
+        Ok(s)
+    }
+
+    /// [`Solver::solve`] without the normalisation: `K[g]` splatted.
+    fn splat(&self, g: &Mixture) -> Result<Solution> {
         let policy = &self.settings.cull;
         let spans = self.domain.z_spans();
         let values = SpanValues::new(g, &spans)?;
@@ -157,26 +181,30 @@ impl<'a> Solver<'a> {
                 None => stats = Some(more),
             }
         }
-        let stats = stats.ok_or_else(|| gilo_core::GiloError::InvalidArgument("the domain has no curve".into()))?;
+        let stats = stats.ok_or_else(|| GiloError::InvalidArgument("the domain has no curve".into()))?;
         output.meta.insert("cull".into(), stats.to_json(policy));
         let t1 = Instant::now();
         let (width, height) = self.size;
         let options = solve_options(self.domain, width, height, output.len(), &self.settings)?;
-        let mut image = render_mixture(&output, &options)?;
-        if let Some(unit) = &self.unit {
-            normalise(&mut image, unit);
-        }
+        let image = render_mixture(&output, &options)?;
         let seconds = (t1.duration_since(t0).as_secs_f64(), t1.elapsed().as_secs_f64());
         Ok(Solution { image, output, stats, seconds })
     }
 }
 
-/// Divides every channel of `image` by `max(unit, MIN_UNIT_RESPONSE)` at the pixels `unit`
-/// covers (the interior; the rest of `image` is 0).
-pub(crate) fn normalise(image: &mut Image, unit: &Image) {
+/// The kernel's unit response `K[1]` on `domain` at `size` under `settings` (culling, budget,
+/// backend; never normalised): the divisor of a normalised solve ([`Solver`]).
+pub fn unit_response(kernel: &Mixture, domain: &Domain, size: (u32, u32), settings: &SolveSettings) -> Result<Image> {
+    let raw = SolveSettings { normalise: false, ..*settings };
+    Ok(Solver::new(kernel, domain, size, &raw)?.splat(&unit_values(domain)?)?.image)
+}
+
+/// Divides every channel of `image` by `max(unit, MIN_UNIT_RESPONSE)` (one channel) at the
+/// `interior` pixels (the rest of `image` is 0).
+pub(crate) fn normalise(image: &mut Image, unit: &Image, interior: &[bool]) {
     let c = image.channels;
-    for (px, &m) in image.data.chunks_mut(c).zip(&unit.data) {
-        if m != 0.0 {
+    for ((px, &m), &inside) in image.data.chunks_mut(c).zip(&unit.data).zip(interior) {
+        if inside {
             let scale = 1.0 / m.max(MIN_UNIT_RESPONSE);
             px.iter_mut().for_each(|v| *v *= scale);
         }
@@ -184,10 +212,16 @@ pub(crate) fn normalise(image: &mut Image, unit: &Image) {
 }
 
 /// Unit boundary values, `g ≡ 1` on every curve, as the 1D mixture `gilo poisson solve` would
-/// fit from a CSV of ones ([`fit_samples_adaptive`]).
+/// fit from a CSV of ones ([`fit_samples_adaptive`]), sampled on each curve's span on its own
+/// (in proportion to its length, at least 16 samples), so a short curve is not missed.
 pub fn unit_values(domain: &Domain) -> Result<Mixture> {
-    let samples: Vec<(f64, f64)> = (0..UNIT_SAMPLES).map(|k| ((k as f64 + 0.5) / UNIT_SAMPLES as f64, 1.0)).collect();
-    fit_samples_adaptive(&samples, &domain.z_spans())
+    let spans = domain.z_spans();
+    let mut samples = Vec::with_capacity(UNIT_SAMPLES + 16 * spans.len());
+    for span in &spans {
+        let n = ((UNIT_SAMPLES as f64 * span.period()).round() as usize).max(16);
+        samples.extend((0..n).map(|k| (span.lo + (k as f64 + 0.5) / n as f64 * span.period(), 1.0)));
+    }
+    fit_samples_adaptive(&samples, &spans)
 }
 
 /// One solve of `g` ([`Solver::solve`]); repeated solves at one size should build one [`Solver`],

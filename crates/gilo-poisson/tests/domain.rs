@@ -183,3 +183,30 @@ fn a_slit_has_two_faces() {
     let tip = d.closest_point([0.7, -0.1 + 0.3 * (std::f64::consts::PI * 0.6 / 1.2).sin()]);
     assert!((tip.z - mid).abs() < 1e-9, "{} vs {mid}", tip.z);
 }
+
+/// At a sharp bend of a slit (135°), points all round the vertex get the face they are on: the
+/// left face is the angular sector swept counter-clockwise from the way out to the way in.
+#[test]
+fn a_bent_slit_gets_the_right_face_at_its_vertex() {
+    use gilo_poisson::Curve;
+    let square = Curve { points: vec![[-1.0, -1.0], [1.0, -1.0], [1.0, 1.0], [-1.0, 1.0]], closed: true };
+    let bend = 0.75 * std::f64::consts::PI;
+    let (a, v, b) = ([-0.5, 0.0], [0.0, 0.0], [0.5 * bend.cos(), 0.5 * bend.sin()]);
+    let d = Domain::new(vec![square, Curve { points: vec![a, v, b], closed: false }]).unwrap();
+    let slit = d.z_spans()[1];
+    let mid = slit.lo + 0.5 * slit.period();
+    let angle = |p: [f64; 2]| p[1].atan2(p[0]).rem_euclid(std::f64::consts::TAU);
+    let (out_dir, back_dir) = (angle([b[0] - v[0], b[1] - v[1]]), angle([a[0] - v[0], a[1] - v[1]]));
+    for k in 0..72 {
+        let theta = std::f64::consts::TAU * (k as f64 + 0.5) / 72.0;
+        let p = [0.02 * theta.cos(), 0.02 * theta.sin()];
+        // Left of the way a → v → b: between the outgoing direction and the incoming one, CCW.
+        let left = (theta - out_dir).rem_euclid(std::f64::consts::TAU)
+            < (back_dir - out_dir).rem_euclid(std::f64::consts::TAU);
+        for hit in [d.closest_point(p), d.closest_brute_force(p)] {
+            assert_eq!(hit.curve, 1);
+            let on_left = hit.z < mid;
+            assert_eq!(on_left, left, "θ = {theta:.3}: z {} (faces split at {mid})", hit.z);
+        }
+    }
+}

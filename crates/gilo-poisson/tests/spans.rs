@@ -7,7 +7,7 @@ use gilo_poisson::boundary::{SpanValues, read_boundary};
 use gilo_poisson::domain::ZSpan;
 use gilo_poisson::harmonic::{self, Harmonic};
 use gilo_poisson::kernel::{fit_config, fit_kernel};
-use gilo_poisson::solve::SolveSettings;
+use gilo_poisson::solve::{SolveSettings, Solver};
 use gilo_poisson::{Curve, Domain, WosOptions, wos};
 use gilo_raster::render::Backend;
 use std::f64::consts::TAU;
@@ -94,7 +94,8 @@ fn holed_disk_kernel_solves_constant_and_harmonic_boundary_values() {
     for f in Harmonic::ALL {
         // The unit response is checked unnormalised (normalised it is 1 by construction).
         let settings = SolveSettings { normalise: f != Harmonic::One, ..SolveSettings::exact(Backend::Cpu) };
-        let c = harmonic::check(&kernel, &d, f, (size, size), 1024, two_pixels, &settings).unwrap();
+        let solver = Solver::new(&kernel, &d, (size, size), &settings).unwrap();
+        let c = harmonic::check(&solver, f, 1024, two_pixels).unwrap();
         let g = f.boundary_values(&d, 1024).unwrap();
         let values = SpanValues::new(&g, &spans).unwrap();
         let mc = wos::solve(&d, &|z| values.eval(z), size, size, 256, 7).unwrap();

@@ -22,15 +22,21 @@
 //! solving `C(t) = ε` is found exactly by sorting the lobes by `m_k / a_k` (O(N log N)).
 //!
 //! Tolerances are kept in `[MIN_TOLERANCE, 1)`: a heavy lobe never gets a support beyond
-//! `q ≈ 2 ln(1/MIN_TOLERANCE) ≈ 55`, and the bound still holds since its τ_k only shrinks.
+//! `q ≈ 2 ln(1/MIN_TOLERANCE) ≈ 32` (what f32 can still resolve). Raising a τ_k to the floor adds
+//! at most `MIN_TOLERANCE · m_k` to the charge, so `MIN_TOLERANCE · Σ_k m_k` is set aside first and
+//! `t` solves `C(t) = ε − MIN_TOLERANCE Σ_k m_k`; the bound then holds exactly.
+//!
+//! The bound is on the continuous integral and relative to the whole mixture's `Σ|w|` (lobes off
+//! the frame included). A point-sampled image of lobes narrower than a pixel can differ from it
+//! by more; use the pixel filter when that matters.
 
 use crate::cutoff::Cutoff;
 use crate::lobe::{effective_cov, pixel_cov};
 use gilo_core::{GiloError, Mixture, Result};
 use gilo_image::{Filter, Frame};
 
-/// Smallest per-lobe tolerance the budget hands out (support radius² ≈ 55).
-pub const MIN_TOLERANCE: f64 = 1e-12;
+/// Smallest per-lobe tolerance the budget hands out (support radius² ≈ 33).
+pub const MIN_TOLERANCE: f64 = 1e-7;
 
 /// How every lobe of a render is truncated.
 #[derive(Debug, Clone, PartialEq)]
@@ -65,26 +71,31 @@ impl Truncation {
 
 /// `m_k = max_c |w_kc| / S_c` with `S_c = Σ_k |w_kc|` (channels with `S_c = 0` are ignored).
 fn normalised_weights(mixture: &Mixture) -> Vec<f64> {
-    let c = mixture.channels();
-    let mut sums = vec![0.0f64; c];
-    for l in mixture.lobes() {
-        for (s, w) in sums.iter_mut().zip(l.weight) {
-            *s += w.abs();
-        }
-    }
+    let sums = mixture.abs_mass();
     mixture
         .lobes()
         .map(|l| l.weight.iter().zip(&sums).filter(|(_, s)| **s > 0.0).map(|(w, s)| w.abs() / s).fold(0.0, f64::max))
         .collect()
 }
 
+/// Rejects a budget outside (0, 1).
+pub fn check_budget(budget: f64) -> Result<()> {
+    if budget > 0.0 && budget < 1.0 {
+        Ok(())
+    } else {
+        Err(GiloError::InvalidArgument(format!("error budget must be in (0, 1), got {budget}")))
+    }
+}
+
 /// Per-lobe cutoffs meeting the relative L1 budget `ε ∈ (0, 1)` on `frame` (module docs).
 ///
-/// Lobes whose covariance is not SPD get the tightest cutoff; preparation rejects them with the
-/// usual error.
+/// The mixture must be 2D with finite weights. A lobe with a bad mean or covariance is still
+/// rejected by preparation, kept or dropped alike ([`crate::lobe::prepare`]).
 pub fn allocate(mixture: &Mixture, frame: &Frame, filter: Filter, budget: f64) -> Result<Truncation> {
-    if !(budget > 0.0 && budget < 1.0) {
-        return Err(GiloError::InvalidArgument(format!("error budget must be in (0, 1), got {budget}")));
+    check_budget(budget)?;
+    crate::lobe::check_mixture(mixture, None)?;
+    if let Some(i) = mixture.lobes().position(|l| l.weight.iter().any(|w| !w.is_finite())) {
+        return Err(GiloError::NonFinite(format!("lobe {i}: weight is not finite")));
     }
     let m = normalised_weights(mixture);
     let frame_area = frame.pixels() as f64;
@@ -98,7 +109,15 @@ pub fn allocate(mixture: &Mixture, frame: &Frame, filter: Filter, budget: f64) -
             Err(_) => 1.0,
         })
         .collect();
-    let t = solve_share(&m, &area, budget);
+    let reserve = MIN_TOLERANCE * m.iter().sum::<f64>();
+    if budget <= 2.0 * reserve {
+        return Err(GiloError::InvalidArgument(format!(
+            "error budget {budget} is below what f32 splatting resolves for {} lobes (at least {:.1e})",
+            m.len(),
+            2.0 * reserve
+        )));
+    }
+    let t = solve_share(&m, &area, budget - reserve);
     let cutoffs = m
         .iter()
         .zip(&area)
@@ -159,7 +178,7 @@ mod tests {
         for eps in [1e-2, 1e-3, 1e-4] {
             let tr = allocate(&m, &frame(), Filter::Point, eps).unwrap();
             let bound = tr.relative_l1_bound(&m);
-            assert!((bound - eps).abs() <= 1e-9 * eps, "ε {eps}: charged {bound}");
+            assert!(bound <= eps && bound >= eps * (1.0 - 1e-3), "ε {eps}: charged {bound}");
             let Truncation::PerLobe(c) = &tr else { panic!("budget gives per-lobe cutoffs") };
             // The lightest lobe is dropped at every budget here, the heaviest never.
             assert!(c[5].is_none() && c[0].is_some(), "ε {eps}: {c:?}");
@@ -186,12 +205,30 @@ mod tests {
 
     #[test]
     fn tolerances_never_go_below_the_floor() {
-        // One overwhelming point-like lobe and one huge light one: the heavy lobe's share would
-        // be astronomically small.
-        let m = mixture(&[1.0, 1e-9], &[1e-3, 10.0]);
-        let tr = allocate(&m, &frame(), Filter::Point, 1e-6).unwrap();
-        let c = tr.cutoff(0).unwrap();
-        assert!(c.tolerance >= MIN_TOLERANCE);
-        assert!(tr.relative_l1_bound(&m) <= 1e-6 * (1.0 + 1e-12));
+        // One heavy point-like lobe among a thousand light frame-wide ones: its unclamped share
+        // t·a/m is far below the floor (the wide lobes take almost all of t's budget).
+        let mut w = vec![1.0];
+        let mut s = vec![1e-3];
+        w.extend(std::iter::repeat_n(1e-3, 1000));
+        s.extend(std::iter::repeat_n(1.0, 1000));
+        let m = mixture(&w, &s);
+        let tr = allocate(&m, &frame(), Filter::Point, 1e-4).unwrap();
+        assert_eq!(tr.cutoff(0).unwrap().tolerance, MIN_TOLERANCE);
+        // The floor's extra charge was set aside, so the bound still holds.
+        assert!(tr.relative_l1_bound(&m) <= 1e-4 * (1.0 + 1e-12), "{}", tr.relative_l1_bound(&m));
+        // A budget below what the floor costs is refused.
+        assert!(allocate(&m, &frame(), Filter::Point, 1e-8).is_err());
+    }
+
+    #[test]
+    fn non_finite_weights_and_other_dimensions_are_errors() {
+        for bad in [f64::NAN, f64::INFINITY] {
+            let m = mixture(&[1.0, bad], &[0.1, 0.1]);
+            let err = allocate(&m, &frame(), Filter::Point, 1e-3).unwrap_err().to_string();
+            assert!(err.contains("lobe 1"), "{err}");
+        }
+        let mut one_d = Mixture::new(1, 1).unwrap();
+        one_d.push(&[1.0], &[0.5], &[0.01]).unwrap();
+        assert!(allocate(&one_d, &frame(), Filter::Point, 1e-3).is_err());
     }
 }

@@ -113,6 +113,21 @@ pub enum Reject {
     NotSpd(String),
 }
 
+/// Checks that a lobe can be rasterised on `frame` (finite weight and mean, SPD covariance) and
+/// returns its pixel-space covariance.
+pub fn validate_lobe(
+    weight: &[f64],
+    mean: &[f64],
+    cov: &[f64],
+    frame: &Frame,
+    filter: Filter,
+) -> std::result::Result<PixelCov, Reject> {
+    if weight.iter().chain(mean).any(|v| !v.is_finite()) {
+        return Err(Reject::NonFinite);
+    }
+    pixel_cov(effective_cov(cov, frame, filter), frame).map_err(Reject::NotSpd)
+}
+
 /// Prepares one lobe for `frame`; `Ok(None)` when its support misses every pixel centre.
 pub fn prepare_lobe(
     weight: &[f64],
@@ -123,10 +138,7 @@ pub fn prepare_lobe(
     filter: Filter,
     cutoff: &Cutoff,
 ) -> std::result::Result<Option<RasterLobe>, Reject> {
-    if weight.iter().chain(mean).any(|v| !v.is_finite()) {
-        return Err(Reject::NonFinite);
-    }
-    let pc = pixel_cov(effective_cov(cov, frame, filter), frame).map_err(Reject::NotSpd)?;
+    let pc = validate_lobe(weight, mean, cov, frame, filter)?;
     let [l11, l21, l22] = pc.chol;
     let mx = (mean[0] - frame.x0) / frame.hx;
     let my = (mean[1] - frame.y0) / frame.hy;
@@ -200,11 +212,19 @@ pub fn prepare(
     if mixture.len() > u32::MAX as usize {
         return Err(GiloError::InvalidArgument("more than 2^32 lobes".into()));
     }
+    if let Truncation::PerLobe(cutoffs) = truncation
+        && cutoffs.len() != mixture.len()
+    {
+        return Err(GiloError::Dimension(format!("{} cutoffs for {} lobes", cutoffs.len(), mixture.len())));
+    }
     let out: Vec<std::result::Result<Option<RasterLobe>, Reject>> = (0..mixture.len())
         .into_par_iter()
         .map(|i| {
-            let Some(cutoff) = truncation.cutoff(i) else { return Ok(None) };
             let l = mixture.lobe(i);
+            let Some(cutoff) = truncation.cutoff(i) else {
+                // Dropped by the budget, but bad input is still an error.
+                return validate_lobe(l.weight, l.mean, l.cov, frame, filter).map(|_| None);
+            };
             let id = patch_ids.map_or(0, |ids| ids[i]);
             prepare_lobe(l.weight, l.mean, l.cov, id, frame, filter, cutoff)
         })

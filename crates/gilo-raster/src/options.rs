@@ -91,7 +91,7 @@ pub struct RenderOptions {
     pub tolerance: f64,
     /// A global relative L1 budget ε that replaces `tolerance` when set: per channel
     /// `∫|f − f_ε| ≤ ε Σ_k|w_kc|`, with light, wide lobes cut harder or dropped (see
-    /// [`crate::budget`]). For renders, not for fitting: gradients ignore how τ_k moves with w.
+    /// [`crate::budget`]). For renders only: [`crate::render::render_backward`] refuses it.
     pub budget: Option<f64>,
     /// Optional patch mask.
     pub mask: Option<PatchMask>,

@@ -113,6 +113,10 @@ fn render_cpu(job: &Job<'_>) -> Result<(Vec<f32>, ForwardStats)> {
 /// Back-propagates `dl_dimage = ∂L/∂image` (W×H×C, same shape as the render) to
 /// `∂L/∂(w, μ, Σ)` of every lobe (see [`crate::grad`] for the formulas and conventions).
 pub fn render_backward(mixture: &Mixture, opts: &RenderOptions, dl_dimage: &Image) -> Result<LobeGrads> {
+    if opts.budget.is_some() {
+        // A lobe the budget drops would get no gradient, and τ_k depends on the weights.
+        return Err(GiloError::InvalidArgument("the backward pass takes a per-lobe tolerance, not a budget".into()));
+    }
     let job = Job::new(mixture, opts)?;
     let c = mixture.channels();
     if (dl_dimage.width, dl_dimage.height, dl_dimage.channels) != (opts.width, opts.height, c) {

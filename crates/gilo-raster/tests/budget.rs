@@ -7,7 +7,7 @@ mod common;
 use common::*;
 use gilo_core::Mixture;
 use gilo_raster::render::render_mixture_report;
-use gilo_raster::{Backend, RenderOptions};
+use gilo_raster::{Backend, MaskImage, PatchMask, RenderOptions};
 
 /// Lobes like an operator's output: weights over six decades (some negative), footprints from
 /// sub-tile to a quarter of the image, all well inside the frame so the pixel sum is the integral.
@@ -15,8 +15,8 @@ fn operator_like(seed: u64, n: usize, channels: usize) -> Mixture {
     let mut rng = Rng::new(seed);
     let mut m = Mixture::new(2, channels).unwrap();
     for _ in 0..n {
-        let scale = 10f64.powf(rng.uniform(-6.0, 0.0));
-        let w: Vec<f64> = (0..channels).map(|_| scale * rng.uniform(-0.2, 1.0)).collect();
+        // Independent scales per channel, so a lobe heavy in one channel can be light in another.
+        let w: Vec<f64> = (0..channels).map(|_| 10f64.powf(rng.uniform(-6.0, 0.0)) * rng.uniform(-0.2, 1.0)).collect();
         let s = 10f64.powf(rng.uniform(-2.2, -0.9));
         let mean = [rng.uniform(0.35, 0.65), rng.uniform(0.35, 0.65)];
         m.push(&w, &mean, &cov(s, s * rng.uniform(0.3, 1.0), rng.uniform(0.0, 3.0))).unwrap();
@@ -41,20 +41,10 @@ fn l1_per_channel(a: &gilo_raster::Image, b: &gilo_raster::Image) -> Vec<f64> {
     out
 }
 
-fn abs_mass(m: &Mixture) -> Vec<f64> {
-    let mut s = vec![0.0; m.channels()];
-    for l in m.lobes() {
-        for (s, w) in s.iter_mut().zip(l.weight) {
-            *s += w.abs();
-        }
-    }
-    s
-}
-
 #[test]
 fn the_budget_bound_holds_and_saves_work() {
     let m = operator_like(11, 400, 3);
-    let mass = abs_mass(&m);
+    let mass = m.abs_mass();
     let mut exact_opts = opts(Backend::Cpu);
     exact_opts.tolerance = 1e-15;
     let (exact, _) = render_mixture_report(&m, &exact_opts).unwrap();
@@ -103,6 +93,34 @@ fn gpu_splats_the_same_budget() {
     let scale = cpu.max_abs() as f64;
     eprintln!("budget 1e-3: max |GPU − CPU| {diff:.3e} of {scale:.3e}; lobes {}", rc.stats.lobes);
     assert!(diff <= 1e-5 * scale, "{diff} vs {scale}");
+    // In bands and lobe batches under a small binding budget, the same per-lobe cutoffs.
+    o.tuning.max_binding_bytes = Some(64 * 1024);
+    let (banded, rb) = render_mixture_report(&m, &o).unwrap();
+    let diff = banded.max_abs_diff(&cpu).unwrap() as f64;
+    eprintln!("  banded: chunks {}, max |GPU − CPU| {diff:.3e}", rb.stats.chunks);
+    assert!(diff <= 1e-5 * scale, "banded: {diff} vs {scale}");
+}
+
+#[test]
+fn a_budget_with_a_mask_keeps_its_bound_and_bad_lobes_are_still_errors() {
+    let m = operator_like(13, 200, 1);
+    let mut o = opts(Backend::Cpu);
+    let ids: Vec<u32> = (0..256 * 256).map(|p| u32::from((p % 256) < 128)).collect();
+    o.mask = Some(PatchMask { mask: MaskImage { width: 256, height: 256, ids }, patch_ids: vec![1; m.len()] });
+    o.tolerance = 1e-15;
+    let (exact, _) = render_mixture_report(&m, &o).unwrap();
+    o.budget = Some(1e-3);
+    let (cut, _) = render_mixture_report(&m, &o).unwrap();
+    let err = l1_per_channel(&cut, &exact)[0];
+    assert!(err <= 1.01e-3 * m.abs_mass()[0], "{err}");
+    // A light lobe the budget would drop still has its NaN mean reported.
+    let mut bad = m.clone();
+    bad.push(&[1e-12], &[f64::NAN, 0.5], &cov(0.1, 0.1, 0.0)).unwrap();
+    o.mask.as_mut().unwrap().patch_ids.push(1);
+    assert!(render_mixture_report(&bad, &o).is_err());
+    // Budgets are for renders: the backward pass refuses one.
+    let dl = gilo_raster::Image::zeros(256, 256, 1);
+    assert!(gilo_raster::render_backward(&m, &o, &dl).is_err());
 }
 
 #[test]

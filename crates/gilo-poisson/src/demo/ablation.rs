@@ -96,6 +96,8 @@ impl DomainRun<'_> {
             let budget = Some(DEFAULT_BUDGET);
             let plain = self.solver(size, &settings(None, Backend::Cpu))?;
             let budgeted = self.solver(size, &settings(budget, Backend::Cpu))?;
+            // Made at the first GPU run of this size (its unit response is splatted on the GPU too).
+            let mut gpu = None;
             for n in [1usize, 10, 100, 500] {
                 let g = random_input(n, 9)?;
                 let runs = if size <= 256 { 3 } else { 1 };
@@ -115,8 +117,12 @@ impl DomainRun<'_> {
                         format!("skipped (≈{:.0} s at the measured {r:.0}× of CPU)", r * t_budget)
                     })),
                     Some(_) => {
-                        let gpu = self.solver(size, &settings(budget, Backend::Gpu))?;
-                        let (_, t) = median_seconds(1, || gpu.solve(&g))?;
+                        let solver = match gpu.take() {
+                            Some(s) => s,
+                            None => self.solver(size, &settings(budget, Backend::Gpu))?,
+                        };
+                        let (_, t) = median_seconds(1, || solver.solve(&g))?;
+                        gpu = Some(solver);
                         gpu_ratio = Some(t / t_budget);
                         t_gpu = Some(t);
                         row.push(format!("{:.2} ms", 1e3 * t));

@@ -3,29 +3,24 @@
 //! noise ([`crate::harmonic`]).
 
 use super::{DomainRun, pct};
-use crate::harmonic::{self, Harmonic};
+use crate::harmonic::{self, CHECK_INSET as INSET, CHECK_SAMPLES as SAMPLES, Harmonic};
 use crate::solve::SolveSettings;
 use gilo_core::Result;
 use gilo_raster::render::Backend;
 use gilo_report::HtmlPage;
 use serde_json::{Value, json};
 
-/// Boundary samples per function (fitted as `gilo poisson solve` fits a CSV).
-const SAMPLES: usize = 1024;
-
-/// Distance from the boundary (domain units) beyond which the "inset" errors are taken.
-const INSET: f64 = 0.05;
-
 impl DomainRun<'_> {
     /// Every non-constant [`Harmonic`] at the demo size: rel L2 and worst pixel over the interior
-    /// and beyond [`INSET`], the rim's mean signed error, and the error maps.
+    /// and beyond [`CHECK_INSET`](crate::harmonic::CHECK_INSET), the rim's mean signed error, and
+    /// the error maps.
     pub(super) fn harmonic(&self, page: &mut HtmlPage) -> Result<Value> {
         let size = self.config.size;
         let (mut rows, mut out, mut images) = (Vec::new(), Vec::new(), Vec::new());
+        let solver = self.solver(size, &SolveSettings::exact(Backend::Cpu))?;
         for (k, f) in Harmonic::ALL.into_iter().enumerate().filter(|(_, f)| *f != Harmonic::One) {
             let start = std::time::Instant::now();
-            let settings = SolveSettings::exact(Backend::Cpu);
-            let c = harmonic::check(&self.kernel, &self.domain, f, (size, size), SAMPLES, INSET, &settings)?;
+            let c = harmonic::check(&solver, f, SAMPLES, INSET)?;
             let seconds = start.elapsed().as_secs_f64();
             let peak = f.exact_image(&self.domain, size, size)?.max_abs();
             let src = self.write_image(&c.error, &format!("harmonic_error_{k}.png"), [0.0, 0.1 * peak])?;
