@@ -231,7 +231,7 @@ fn demo_writes_a_complete_report() {
         let culling = r["culling"].as_array().unwrap();
         assert_eq!(culling.len(), 6);
         assert!(culling[1]["kept_fraction"].as_f64().unwrap() < 1.0);
-        // The rasteriser budgets (1e-3 and 1e-2 of Σ|w| in L1) barely move the solution.
+        // The rasteriser budgets (1e-4 and 1e-3 of Σ|w| in L1) barely move the solution.
         for row in &culling[4..] {
             let change = row["rel_l2_vs_unculled"].as_f64().unwrap();
             assert!(row["budget"].is_f64() && change < 0.02, "{domain}: {row}");

@@ -21,10 +21,13 @@ pub struct Solution {
     pub seconds: (f64, f64),
 }
 
-/// The CLI's default rasteriser budget for a solve: `∫|K[g] − K_ε[g]| ≤ 10⁻³ Σ|w|` over the
-/// output lobes, before the division by the unit response (≈ 1 inside, at least 0.05); the
-/// demo's culling table measures what it changes in u.
-pub const DEFAULT_BUDGET: f64 = 1e-3;
+/// The CLI's default rasteriser budget for a solve: `∫|K[g] − K_ε[g]| ≤ 10⁻⁴ Σ|w|` over the
+/// output lobes, before the division by the unit response (≈ 1 inside, at least 0.05). That is
+/// the bound of the uniform default τ = 10⁻⁴ ([`gilo_raster::cutoff::DEFAULT_TOLERANCE`]), met
+/// with less work. Looser budgets are faster but measurable: on the disk's 500-source case,
+/// against the closed form, ε = 10⁻³ raised the MSE by 22% and 10⁻² by 485% (the demo's
+/// culling table).
+pub const DEFAULT_BUDGET: f64 = 1e-4;
 
 /// How a solve trades accuracy for speed, and where it splats.
 #[derive(Debug, Clone, Copy, PartialEq)]

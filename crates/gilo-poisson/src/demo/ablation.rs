@@ -29,8 +29,8 @@ impl DomainRun<'_> {
             ("mass ≤ 1e-6", cpu(mass(1e-6), None)),
             ("mass ≤ 1e-4", cpu(mass(1e-4), None)),
             ("3σ overlap", cpu(CullPolicy { mass_eps: None, sigma_k: Some(3.0) }, None)),
+            ("mass ≤ 1e-6, budget 1e-4 (default)", cpu(mass(1e-6), Some(1e-4))),
             ("mass ≤ 1e-6, budget 1e-3", cpu(mass(1e-6), Some(1e-3))),
-            ("mass ≤ 1e-6, budget 1e-2", cpu(mass(1e-6), Some(1e-2))),
         ];
         let exact = if self.is_disk() {
             // 500 narrow lobes: tabulate g finely rather than adapt a quadrature per pixel.
