@@ -1,5 +1,7 @@
 //! The runtime solve (the paper's Fig. 8): boundary values as a 1D mixture, the kernel applied in
-//! closed form with culling (MATH.md §2), and the output mixture splatted with the interior mask.
+//! closed form with culling (MATH.md §2), the output mixture splatted with the interior mask
+//! (under the rasteriser's error budget), and the image divided by the kernel's unit response
+//! ([`Solver`]).
 
 use crate::boundary::{SpanValues, fit_samples_adaptive, split_by_span};
 use crate::domain::Domain;
