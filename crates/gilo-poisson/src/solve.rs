@@ -74,13 +74,24 @@ pub fn solve_options(
     lobes: usize,
     settings: &SolveSettings,
 ) -> Result<RenderOptions> {
-    let grid = domain.grid(width, height)?;
-    let ids = domain.interior(&grid).into_iter().map(u32::from).collect();
+    let interior = domain.interior(&domain.grid(width, height)?);
+    Ok(options_with_interior(domain, &interior, (width, height), lobes, settings))
+}
+
+/// [`solve_options`] with the interior already computed.
+fn options_with_interior(
+    domain: &Domain,
+    interior: &[bool],
+    (width, height): (u32, u32),
+    lobes: usize,
+    settings: &SolveSettings,
+) -> RenderOptions {
+    let ids = interior.iter().map(|&b| u32::from(b)).collect();
     let mut o = RenderOptions::new(width, height, domain.bbox());
     o.backend = settings.backend;
     o.budget = settings.budget;
     o.mask = Some(PatchMask { mask: MaskImage { width, height, ids }, patch_ids: vec![1; lobes] });
-    Ok(o)
+    o
 }
 
 /// Boundary samples of the unit function behind [`Solver`]'s normaliser.
@@ -190,7 +201,7 @@ impl<'a> Solver<'a> {
         output.meta.insert("cull".into(), stats.to_json(policy));
         let t1 = Instant::now();
         let (width, height) = self.size;
-        let options = solve_options(self.domain, width, height, output.len(), &self.settings)?;
+        let options = options_with_interior(self.domain, &self.interior, (width, height), output.len(), &self.settings);
         let image = render_mixture(&output, &options)?;
         let seconds = (t1.duration_since(t0).as_secs_f64(), t1.elapsed().as_secs_f64());
         Ok(Solution { image, output, stats, seconds })
