@@ -15,6 +15,7 @@ mod mix;
 mod poisson;
 mod poisson_demo;
 mod prt;
+mod prt_kernel;
 mod prt_report;
 mod reference;
 mod render;

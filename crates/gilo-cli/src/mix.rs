@@ -93,7 +93,8 @@ pub struct CullArgs {
 }
 
 impl CullArgs {
-    fn policy(self) -> Result<CullPolicy, GiloError> {
+    /// The policy these flags ask for, checked.
+    pub fn policy(self) -> Result<CullPolicy, GiloError> {
         let p = CullPolicy { mass_eps: self.cull_mass, sigma_k: self.cull_sigma };
         p.check()?;
         Ok(p)

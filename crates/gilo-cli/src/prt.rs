@@ -1,8 +1,9 @@
-//! `gilo prt transport|reference|project|relight|report|env`: precomputed radiance transfer on
+//! `gilo prt transport|reference|project|relight|report|env|fit`: precomputed radiance transfer on
 //! diffuse meshes (gilo-prt): the transport, the Monte Carlo ground truth, the baselines'
 //! projections, relighting, a comparison page, and environment maps fitted as energy-true
 //! mixtures over the octahedral square.
 
+use crate::prt_kernel::{KernelFitArgs, KernelRelightArgs};
 use crate::prt_report::{ReportArgs, report};
 use clap::{Args, Subcommand};
 use gilo_core::GiloError;
@@ -12,6 +13,7 @@ use gilo_image::Image;
 use gilo_prt::csv::write_vertex_csv;
 use gilo_prt::envfit::{EnvFitOptions, EnvTarget, finish_env_fit, refine_linear};
 use gilo_prt::envsample::EnvSampler;
+use gilo_prt::kernel::is_kernel_file;
 use gilo_prt::lightmap::bake_lightmap;
 use gilo_prt::operator::{
     FitOptions, PreparedEnv, prepare_env, prepare_env_mixture, project, read_operator, relight, write_operator,
@@ -47,6 +49,9 @@ pub enum PrtCommand {
     /// Fits an equirect map as N 2D Gaussians over the equal-area octahedral square (radiance,
     /// RGB), with each channel's energy 4π∫∫g kept and the brightest direction within a texel.
     Env(EnvFitArgs),
+    /// Fits the 4D transport kernel K(u, v, s, t) of each lightmap chart from direction slices
+    /// (lightmaps interpolated from the vertex transports) and vertex slices (the transports).
+    Fit(KernelFitArgs),
 }
 
 /// `gilo prt env`.
@@ -216,10 +221,14 @@ pub struct LightmapArgs {
     /// for `gilo scene render`.
     #[arg(long)]
     lightmap: Option<PathBuf>,
-    /// Lightmap resolution N.
-    #[arg(long, default_value_t = 512)]
-    res: u32,
+    /// Lightmap resolution N [default: 512; with a kernel, the kernel's atlas resolution, which
+    /// N must then equal].
+    #[arg(long)]
+    res: Option<u32>,
 }
+
+/// The lightmap resolution of a per-vertex result.
+const DEFAULT_LIGHTMAP_RES: u32 = 512;
 
 /// `gilo prt project`.
 #[derive(Args)]
@@ -243,9 +252,11 @@ pub struct ProjectArgs {
 /// `gilo prt relight`.
 #[derive(Args)]
 pub struct RelightArgs {
-    /// Operator file: a transport (method exact) or a projection.
+    /// Operator file: a transport (method exact), a projection, or a 4D kernel (`gilo prt fit`).
     #[arg(long)]
     operator: PathBuf,
+    #[command(flatten)]
+    kernel: KernelRelightArgs,
     #[command(flatten)]
     scene: SceneArgs,
     #[command(flatten)]
@@ -266,6 +277,7 @@ pub fn run(cmd: PrtCommand) -> Result<(), GiloError> {
         PrtCommand::Relight(a) => relight_cmd(a),
         PrtCommand::Report(a) => report(a),
         PrtCommand::Env(a) => env_fit(a),
+        PrtCommand::Fit(a) => crate::prt_kernel::fit(a),
     }
 }
 
@@ -328,7 +340,7 @@ fn write_outputs(
         write_vertex_csv(output, scene.mesh(), rgb)?;
         return Ok(None);
     };
-    let (image, atlas) = bake_lightmap(scene, rgb, lightmap.res)?;
+    let (image, atlas) = bake_lightmap(scene, rgb, lightmap.res.unwrap_or(DEFAULT_LIGHTMAP_RES))?;
     let obj = path.with_extension("obj");
     write_vertex_csv(output, scene.mesh(), rgb)?;
     image.write(path)?;
@@ -415,6 +427,9 @@ fn project_cmd(a: ProjectArgs) -> Result<(), GiloError> {
 fn relight_cmd(a: RelightArgs) -> Result<(), GiloError> {
     check_outputs(&a.output, &a.lightmap)?;
     let (scene, name) = a.scene.load()?;
+    if is_kernel_file(&a.operator) {
+        return relight_kernel_cmd(&a, &scene, &name);
+    }
     // A fitted environment mixture (`gilo prt env`) or a map.
     let mixture = gilo_core::io::Format::from_path(&a.env.env).is_ok();
     if mixture && a.env.env_rotate != 0.0 {
@@ -440,6 +455,39 @@ fn relight_cmd(a: RelightArgs) -> Result<(), GiloError> {
                "floats_per_vertex": op.method().floats_per_vertex(op.res, op.channels),
                "env_seconds": env_seconds, "relight_seconds": relight_seconds,
                "atlas": atlas.map(|p| p.display().to_string())})
+    );
+    Ok(())
+}
+
+/// `gilo prt relight` through a 4D kernel: closed-form apply, per-vertex lookups, and the
+/// lightmap in one masked splat at the kernel's atlas resolution.
+fn relight_kernel_cmd(a: &RelightArgs, scene: &PrtScene, name: &str) -> Result<(), GiloError> {
+    let relit = crate::prt_kernel::relight(&a.operator, scene, &a.env, a.kernel, a.lightmap.lightmap.is_some())?;
+    let atlas = match (&a.lightmap.lightmap, relit.lightmap) {
+        (Some(path), Some((image, mesh))) => {
+            if a.lightmap.res.is_some_and(|n| n != image.width) {
+                return Err(GiloError::InvalidArgument(format!(
+                    "--res: a kernel's lightmap is at its atlas resolution {}",
+                    image.width
+                ))
+                .in_file(&a.operator));
+            }
+            let obj = path.with_extension("obj");
+            write_vertex_csv(&a.output, scene.mesh(), &relit.rgb)?;
+            image.write(path)?;
+            write_obj(&mesh, &obj)?;
+            Some(obj)
+        }
+        _ => {
+            write_vertex_csv(&a.output, scene.mesh(), &relit.rgb)?;
+            None
+        }
+    };
+    println!(
+        "{}",
+        json!({"operator": a.operator.display().to_string(), "method": "kernel", "mesh": name,
+               "env": a.env.env.display().to_string(), "output": a.output.display().to_string(),
+               "vertices": relit.rgb.len(), "stats": relit.stats, "atlas": atlas.map(|p| p.display().to_string())})
     );
     Ok(())
 }

@@ -222,3 +222,98 @@ fn env_fit_keeps_energy_relights_and_rejects_bad_input() {
     ];
     assert_rejected(&cases, &d.join("w.csv"), &d);
 }
+
+/// `gilo prt fit` and `gilo prt relight --operator K`: a 4D kernel fitted on the built-in scene,
+/// relit from a fitted environment into a CSV and a lightmap, and bad input exiting 2 with the
+/// file named and nothing written.
+#[test]
+fn kernel_fit_relights_and_rejects_bad_input() {
+    let d = dir("prt-kernel");
+    let p = |name: &str| d.join(name).display().to_string();
+    let scene = ["--scene", "plane-occluders", "--ground-res", "8"];
+    let t = p("t.safetensors");
+    json(&gilo(&[&["prt", "transport"], &scene[..], &["--oct-res", "8", "--spp", "1", "-o", &t]].concat()));
+    let k = p("k.safetensors");
+    let fit = |extra: &[&str], out: &str| {
+        json(&gilo(
+            &[&["prt", "fit", &t], &scene[..], &["--floats-per-vertex", "12", "--atlas-res", "64", "-o", out], extra]
+                .concat(),
+        ))
+    };
+    let row = fit(&["--iters", "60"], &k);
+    let f = row["floats_per_vertex"].as_f64().unwrap();
+    assert!((f - 12.0).abs() < 1.0, "floats per vertex {f}");
+    assert!(row["stats"]["slice_rel_mse"].as_f64().unwrap() < 1.0);
+    write_env(&d.join("env.exr"));
+    let g = p("g.json");
+    json(&gilo(&["prt", "env", &p("env.exr"), "--gaussians", "6", "--iters", "60", "--linear-iters", "20", "-o", &g]));
+    let csv = p("k.csv");
+    let lightmap = p("k.exr");
+    let relit = json(&gilo(
+        &[
+            &["prt", "relight", "--operator", &k],
+            &scene[..],
+            &["--env", &g, "--cull-mass", "1e-9", "-o", &csv],
+            &["--lightmap", &lightmap],
+        ]
+        .concat(),
+    ));
+    assert_eq!(relit["method"], "kernel");
+    assert!(
+        relit["stats"]["cull"]["pairs_kept"].as_u64().unwrap()
+            <= relit["stats"]["cull"]["pairs_total"].as_u64().unwrap()
+    );
+    let rows = csv_rows(&d.join("k.csv"));
+    assert_eq!(rows.len(), 1 + relit["vertices"].as_u64().unwrap() as usize);
+    let image = Image::read(&d.join("k.exr")).unwrap();
+    assert_eq!((image.width, image.height), (64, 64));
+    assert!(image.data.iter().all(|v| v.is_finite()) && image.data.iter().any(|&v| v > 0.0));
+
+    let out = d.join("bad.safetensors");
+    let o = out.display().to_string();
+    std::fs::write(d.join("junk.safetensors"), b"not a transport").unwrap();
+    let other = p("other.safetensors");
+    json(&gilo(&[
+        "prt",
+        "transport",
+        "--scene",
+        "plane-occluders",
+        "--ground-res",
+        "4",
+        "--oct-res",
+        "4",
+        "-o",
+        &other,
+    ]));
+    let fit_args = |transport: &str, extra: &[&str]| -> Vec<String> {
+        [&["prt", "fit", transport], &scene[..], &["--atlas-res", "64", "-o", &o], extra]
+            .concat()
+            .iter()
+            .map(|s| s.to_string())
+            .collect()
+    };
+    let cases: Vec<(Vec<String>, &str)> = vec![
+        (fit_args(&p("junk.safetensors"), &["--floats-per-vertex", "9"]), "junk.safetensors"),
+        (fit_args(&other, &["--floats-per-vertex", "9"]), "other.safetensors"),
+        (fit_args(&p("missing.safetensors"), &["--floats-per-vertex", "9"]), "missing.safetensors"),
+    ];
+    let cases: Vec<(Vec<&str>, &str)> =
+        cases.iter().map(|(a, n)| (a.iter().map(String::as_str).collect(), *n)).collect();
+    assert_rejected(&cases, &out, &d);
+    let bad_csv = d.join("bad.csv");
+    let b = bad_csv.display().to_string();
+    let relight = |env: &str, scene: &[&str]| -> Vec<String> {
+        [&["prt", "relight", "--operator", &k], scene, &["--env", env, "-o", &b]]
+            .concat()
+            .iter()
+            .map(|s| s.to_string())
+            .collect()
+    };
+    let cases: Vec<(Vec<String>, &str)> = vec![
+        (relight(&g, &["--scene", "plane-occluders", "--ground-res", "4"]), "k.safetensors"),
+        (relight(&p("junk.safetensors"), &scene), "junk.safetensors"),
+    ];
+    let cases: Vec<(Vec<&str>, &str)> =
+        cases.iter().map(|(a, n)| (a.iter().map(String::as_str).collect(), *n)).collect();
+    assert_rejected(&cases, &bad_csv, &d);
+}

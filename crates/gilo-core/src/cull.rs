@@ -90,6 +90,28 @@ impl CullStats {
         }
     }
 
+    /// The statistics of several operations together (e.g. the charts of one relighting):
+    /// counts and per-channel masses summed, so the bound still holds for their union.
+    pub fn sum<'a>(channels: usize, parts: impl IntoIterator<Item = &'a CullStats>) -> Result<CullStats> {
+        let mut total = CullStats::new(channels, 0);
+        for s in parts {
+            if s.dropped_mass_exact.len() != channels {
+                return Err(GiloError::Dimension(format!(
+                    "culling statistics of {} channels added to {channels}",
+                    s.dropped_mass_exact.len()
+                )));
+            }
+            total.pairs_total += s.pairs_total;
+            total.add_item(s.pairs_evaluated, s.pairs_kept, &s.dropped_mass_exact);
+            for (b, (x, e)) in
+                total.dropped_mass_bound.iter_mut().zip(s.dropped_mass_bound.iter().zip(&s.dropped_mass_exact))
+            {
+                *b += x - e;
+            }
+        }
+        Ok(total)
+    }
+
     /// The statistics as JSON, for an output file's metadata.
     pub fn to_json(&self, policy: &CullPolicy) -> Value {
         json!({

@@ -23,6 +23,7 @@ use gilo_image::Image;
 use gilo_raster::render::{Backend, RenderOptions, render_backward, render_mixture};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
+use std::borrow::Cow;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -32,6 +33,11 @@ use std::sync::atomic::{AtomicBool, Ordering};
 pub enum Budget {
     /// Exactly this many lobes (pruned lobes are replaced by splits).
     Lobes(usize),
+    /// This many lobes, reached coarse to fine: start from a few wide lobes and split the
+    /// `grow_fraction` with the largest gradients at every densification until the count is
+    /// reached, then hold it. A function over many dimensions (PRT's 4D kernel) is tiled far
+    /// better this way than by seeding every lobe at once, small.
+    GrowTo(usize),
     /// Grow from a few lobes by splitting until the PSNR over all slices reaches `psnr_db`, or
     /// `max_lobes` is reached.
     TargetPsnr {
@@ -51,10 +57,15 @@ pub enum Budget {
 }
 
 impl Budget {
+    /// Whether the budget stops at an error target (and so must evaluate at every densification).
+    fn is_target(&self) -> bool {
+        matches!(self, Budget::TargetPsnr { .. } | Budget::TargetRelL2 { .. })
+    }
+
     /// Whether the evaluated errors meet this budget's target (never for a fixed lobe count).
     fn reached(&self, e: &Evaluation) -> bool {
         match *self {
-            Budget::Lobes(_) => false,
+            Budget::Lobes(_) | Budget::GrowTo(_) => false,
             Budget::TargetPsnr { psnr_db, .. } => e.psnr_db >= psnr_db,
             Budget::TargetRelL2 { rel_l2, .. } => e.rel_l2 <= rel_l2,
         }
@@ -83,6 +94,19 @@ pub enum Objective {
     /// counts of a histogram is biased low: near a Poisson domain's boundary most z bins of a
     /// pixel are empty and a few hold all its walks.
     L2,
+}
+
+/// How each step draws its slices (a strategy, not a constant: a fit over several slice kinds,
+/// such as PRT's direction and vertex slices, wants every kind in turn).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum SliceChoice {
+    /// Uniformly over all slices, with replacement.
+    #[default]
+    Uniform,
+    /// Step i draws kind `i mod kinds` ([`Slicer::kind`]), uniformly within the kind: each kind
+    /// gets an equal share of the steps however many slices it has.
+    AlternateKinds,
 }
 
 /// Everything that determines a fit (stored in checkpoints; a resume must match it).
@@ -127,6 +151,9 @@ pub struct FitConfig {
     /// Slices per optimisation step (drawn with replacement; their gradients are averaged). A
     /// volume of many slices wants several, so that every lobe sees a gradient often enough.
     pub batch: usize,
+    /// How each step draws its slices.
+    #[serde(default)]
+    pub slice_choice: SliceChoice,
 }
 
 impl Default for FitConfig {
@@ -149,6 +176,7 @@ impl Default for FitConfig {
             merge_relative: 1e-4,
             checkpoint_every: 200,
             batch: 1,
+            slice_choice: SliceChoice::Uniform,
         }
     }
 }
@@ -157,7 +185,7 @@ impl FitConfig {
     fn check(&self) -> Result<()> {
         let bad = |m: &str| Err(GiloError::InvalidArgument(m.into()));
         match self.budget {
-            Budget::Lobes(0) => return bad("the lobe budget must be at least 1"),
+            Budget::Lobes(0) | Budget::GrowTo(0) => return bad("the lobe budget must be at least 1"),
             Budget::TargetPsnr { psnr_db, max_lobes } if !(psnr_db.is_finite() && max_lobes > 0) => {
                 return bad("the PSNR target must be finite and the lobe cap ≥ 1");
             }
@@ -176,13 +204,15 @@ impl FitConfig {
     fn initial_lobes(&self) -> usize {
         match self.budget {
             Budget::Lobes(n) => n,
-            Budget::TargetPsnr { max_lobes, .. } | Budget::TargetRelL2 { max_lobes, .. } => max_lobes.min(16),
+            Budget::GrowTo(n) | Budget::TargetPsnr { max_lobes: n, .. } | Budget::TargetRelL2 { max_lobes: n, .. } => {
+                n.min(16)
+            }
         }
     }
 
     fn max_lobes(&self) -> usize {
         match self.budget {
-            Budget::Lobes(n) => n,
+            Budget::Lobes(n) | Budget::GrowTo(n) => n,
             Budget::TargetPsnr { max_lobes, .. } | Budget::TargetRelL2 { max_lobes, .. } => max_lobes,
         }
     }
@@ -239,7 +269,8 @@ pub struct Progress {
     pub lobes: usize,
 }
 
-/// A reference slice prepared once: tone-mapped reference and the render options.
+/// A reference slice prepared for fitting: tone-mapped reference and the render options.
+#[derive(Clone)]
 struct Prepared {
     slice: Slice,
     target: Vec<f32>,
@@ -250,10 +281,14 @@ struct Prepared {
 
 /// Fits a mixture to a [`Slicer`]'s slices.
 pub struct Fitter<'a> {
-    slices: Vec<Prepared>,
+    /// Every slice prepared once, or none when the slicer asks for lazy slices
+    /// ([`Slicer::keep_prepared`]).
+    prepared: Vec<Prepared>,
+    /// The slice indices of each kind ([`Slicer::kind`]).
+    by_kind: Vec<Vec<usize>>,
     state: FitState,
     backend: Backend,
-    _slicer: &'a dyn Slicer,
+    slicer: &'a dyn Slicer,
 }
 
 impl<'a> Fitter<'a> {
@@ -315,21 +350,50 @@ impl<'a> Fitter<'a> {
     }
 
     fn with_state(slicer: &'a dyn Slicer, state: FitState, backend: Backend) -> Result<Self> {
+        let kinds = slicer.kinds();
+        let mut by_kind = vec![Vec::new(); kinds];
+        for k in 0..slicer.count() {
+            let kind = slicer.kind(k);
+            by_kind
+                .get_mut(kind)
+                .ok_or_else(|| GiloError::InvalidArgument(format!("slice {k} is of kind {kind} of {kinds}")))?
+                .push(k);
+        }
+        if slicer.count() == 0 || by_kind.iter().any(|v| v.is_empty()) {
+            return Err(GiloError::InvalidArgument("the slicer has no slices of some kind".into()));
+        }
         let tone = state.config.tone;
-        let slices = (0..slicer.count())
-            .map(|k| {
-                let slice = slicer.slice(k)?;
-                let target = tone.map(&slice.reference.data);
-                let mut options = RenderOptions::new(slice.reference.width, slice.reference.height, slice.domain);
-                options.backend = backend;
-                // Render as the reference was sampled (pixel averages, or point samples).
-                options.filter = slice.filter;
-                let mean_abs_reference = slice.reference.data.iter().map(|v| v.abs() as f64).sum::<f64>()
-                    / slice.reference.data.len().max(1) as f64;
-                Ok(Prepared { slice, target, options, mean_abs_reference })
+        let prepared = if slicer.keep_prepared() {
+            (0..slicer.count()).map(|k| prepare(slicer, k, tone, backend)).collect::<Result<Vec<_>>>()?
+        } else {
+            Vec::new()
+        };
+        Ok(Self { prepared, by_kind, state, backend, slicer })
+    }
+
+    /// Slice `k`, prepared: kept from the start, or made now for a lazy slicer.
+    fn prepared(&self, k: usize) -> Result<Cow<'_, Prepared>> {
+        if k >= self.slicer.count() {
+            return Err(GiloError::InvalidArgument(format!("no slice {k}")));
+        }
+        match self.prepared.get(k) {
+            Some(p) => Ok(Cow::Borrowed(p)),
+            None => prepare(self.slicer, k, self.state.config.tone, self.backend).map(Cow::Owned),
+        }
+    }
+
+    /// The slices of one step, drawn by the configured [`SliceChoice`].
+    fn draw_batch(&self, rng: &mut Rng) -> Vec<usize> {
+        let cfg = &self.state.config;
+        (0..cfg.batch)
+            .map(|_| match cfg.slice_choice {
+                SliceChoice::Uniform => rng.below(self.slicer.count()),
+                SliceChoice::AlternateKinds => {
+                    let kind = &self.by_kind[self.state.iteration % self.by_kind.len()];
+                    kind[rng.below(kind.len())]
+                }
             })
-            .collect::<Result<Vec<_>>>()?;
-        Ok(Self { slices, state, backend, _slicer: slicer })
+            .collect()
     }
 
     /// The current state (for inspection and tests).
@@ -344,17 +408,12 @@ impl<'a> Fitter<'a> {
 
     /// Renders slice `k` of the current mixture (linear values).
     pub fn render_slice(&self, k: usize) -> Result<Image> {
-        let p = self.slices.get(k).ok_or_else(|| GiloError::InvalidArgument(format!("no slice {k}")))?;
-        let (s, _) = slice_forward(&self.mixture()?, &p.slice.spec)?;
-        render_mixture(&s, &p.options)
+        render_prepared(&self.mixture()?, &*self.prepared(k)?)
     }
 
     /// The reference image of slice `k`.
     pub fn slice_reference(&self, k: usize) -> Result<Image> {
-        self.slices
-            .get(k)
-            .map(|p| p.slice.reference.clone())
-            .ok_or_else(|| GiloError::InvalidArgument(format!("no slice {k}")))
+        Ok(self.prepared(k)?.slice.reference.clone())
     }
 
     /// PSNR (dB) of the tone-mapped values over all slices (see [`Evaluation`]).
@@ -366,11 +425,12 @@ impl<'a> Fitter<'a> {
     /// in parallel and accumulated in slice order.
     pub fn evaluate(&self) -> Result<Evaluation> {
         let tone = self.state.config.tone;
-        let sums = (0..self.slices.len())
+        let mixture = self.mixture()?;
+        let sums = (0..self.slicer.count())
             .into_par_iter()
             .map(|k| {
-                let img = self.render_slice(k)?;
-                let p = &self.slices[k];
+                let p = self.prepared(k)?;
+                let img = render_prepared(&mixture, &p)?;
                 let c = p.slice.reference.channels;
                 let mut s = [0.0f64; 5]; // tone SE, count, peak, linear SE, linear energy
                 for (i, ((&r, &t), &x)) in img.data.iter().zip(&p.target).zip(&p.slice.reference.data).enumerate() {
@@ -420,18 +480,22 @@ impl<'a> Fitter<'a> {
                 }
                 return Ok(Outcome::Interrupted);
             }
-            let batch: Vec<usize> = (0..self.state.config.batch).map(|_| rng.below(self.slices.len())).collect();
+            let batch = self.draw_batch(&mut rng);
             let loss_value = self.step(&batch)?;
             self.state.iteration += 1;
             let it = self.state.iteration;
             let cfg = self.state.config.clone();
             let mut evaluation = None;
             if it.is_multiple_of(cfg.densify_every) || it == cfg.iterations {
-                let e = self.evaluate()?;
-                evaluation = Some(e);
-                last = Some(e);
-                if cfg.budget.reached(&e) {
-                    self.state.done = true;
+                // A lazy slicer's slices are remade to be evaluated, so a fit of a fixed size
+                // over one evaluates only at the end; targets need every evaluation.
+                if it == cfg.iterations || cfg.budget.is_target() || self.slicer.keep_prepared() {
+                    let e = self.evaluate()?;
+                    evaluation = Some(e);
+                    last = Some(e);
+                    if cfg.budget.reached(&e) {
+                        self.state.done = true;
+                    }
                 }
                 if !self.state.done && it < cfg.iterations {
                     self.densify_and_prune()?;
@@ -472,7 +536,7 @@ impl<'a> Fitter<'a> {
     fn step(&mut self, batch: &[usize]) -> Result<f64> {
         let per_slice = batch
             .par_iter()
-            .map(|&k| slice_loss_and_grad(&self.state.params, &self.slices[k], &self.state.config))
+            .map(|&k| slice_loss_and_grad(&self.state.params, &*self.prepared(k)?, &self.state.config))
             .collect::<Result<Vec<_>>>()?;
         let scale = 1.0 / batch.len() as f64;
         let mut value = 0.0;
@@ -495,8 +559,7 @@ impl<'a> Fitter<'a> {
 
     /// The training loss on slice `k` and its gradient with respect to the parameter vector.
     pub fn loss_and_grad(&self, params: &Params, k: usize) -> Result<(f64, Vec<f64>)> {
-        let p = self.slices.get(k).ok_or_else(|| GiloError::InvalidArgument(format!("no slice {k}")))?;
-        slice_loss_and_grad(params, p, &self.state.config).map(|(v, g, _)| (v, g))
+        slice_loss_and_grad(params, &*self.prepared(k)?, &self.state.config).map(|(v, g, _)| (v, g))
     }
 
     /// Merges near-duplicate lobes, prunes negligible ones, then splits the lobes with the
@@ -522,7 +585,7 @@ impl<'a> Fitter<'a> {
         let room = cfg.max_lobes().saturating_sub(n);
         let want = match cfg.budget {
             Budget::Lobes(_) => room,
-            Budget::TargetPsnr { .. } | Budget::TargetRelL2 { .. } => {
+            Budget::GrowTo(_) | Budget::TargetPsnr { .. } | Budget::TargetRelL2 { .. } => {
                 ((n as f64 * cfg.grow_fraction).ceil() as usize).min(room)
             }
         };
@@ -593,6 +656,25 @@ impl<'a> Fitter<'a> {
     pub fn backend(&self) -> Backend {
         self.backend
     }
+}
+
+/// Slice `k` of `slicer` made ready to fit: its tone-mapped reference and render options.
+fn prepare(slicer: &dyn Slicer, k: usize, tone: Tone, backend: Backend) -> Result<Prepared> {
+    let slice = slicer.slice(k)?;
+    let target = tone.map(&slice.reference.data);
+    let mut options = RenderOptions::new(slice.reference.width, slice.reference.height, slice.domain);
+    options.backend = backend;
+    // Render as the reference was sampled (pixel averages, or point samples).
+    options.filter = slice.filter;
+    let mean_abs_reference =
+        slice.reference.data.iter().map(|v| v.abs() as f64).sum::<f64>() / slice.reference.data.len().max(1) as f64;
+    Ok(Prepared { slice, target, options, mean_abs_reference })
+}
+
+/// The slice of `m` that `p` describes, rendered as its reference was sampled.
+fn render_prepared(m: &Mixture, p: &Prepared) -> Result<Image> {
+    let (s, _) = slice_forward(m, &p.slice.spec)?;
+    render_mixture(&s, &p.options)
 }
 
 /// The loss of one slice and its gradient by hand-written backward passes, in order: tone curve,

@@ -4,7 +4,8 @@
 //! `t(|value|)` (mean over channels) plus a 10% uniform floor, so bright features such as a sun get
 //! lobes from the start. It is centred on that pixel, isotropic in the image axes with
 //! `σ = ½ √(area / (N π))` (at least one pixel), and given the slice spacing along the
-//! conditioned axes. Its weight is the reference's own mass under a lobe of that size: the mean
+//! conditioned axes: n slices of one kind conditioned on f axes are spaced `range / n^(1/f)`
+//! (with several slice kinds, at least `range / N^(1/d)` for N lobes in d dimensions). Its weight is the reference's own mass under a lobe of that size: the mean
 //! of the linear values over the `±σ` window around the pixel times `2π σx σy`. That keeps the
 //! energy right where a few pixels are very bright: a sun seeded by a wide lobe gets the sun's
 //! energy, not its peak value spread over the whole lobe.
@@ -57,6 +58,10 @@ pub fn initial_mixture(slicer: &dyn Slicer, n: usize, tone: Tone, rng: &mut Rng)
         return Err(GiloError::InvalidArgument("initialisation needs ≥ 1 lobe and ≥ 1 slice".into()));
     }
     let bounds = slicer.bounds();
+    let mut kind_counts = vec![0usize; slicer.kinds()];
+    for k in 0..slicer.count() {
+        kind_counts[slicer.kind(k)] += 1;
+    }
     let mut cdfs: HashMap<usize, (crate::slicer::Slice, Vec<f64>)> = HashMap::new();
     let mut m = Mixture::new(d, c)?;
     let (mut mean, mut cov) = (vec![0.0; d], vec![0.0; d * d]);
@@ -95,8 +100,15 @@ pub fn initial_mixture(slicer: &dyn Slicer, n: usize, tone: Tone, rng: &mut Rng)
         mean[ay] = y0 + (py as f64 + jitter.1) * hy;
         cov[ax * d + ax] = sx * sx;
         cov[ay * d + ay] = sy * sy;
+        // The slices of k's kind tile its fixed axes: n of them over f fixed axes are spaced
+        // range / n^(1/f) along each. With several kinds (axes fixed by some slices and kept
+        // by others), N lobes over the d-dimensional box are also no closer than range / N^(1/d).
+        let mut per_axis = (kind_counts[slicer.kind(k)] as f64).powf(1.0 / s.spec.fixed.len().max(1) as f64);
+        if slicer.kinds() > 1 {
+            per_axis = per_axis.min((n as f64).powf(1.0 / d as f64));
+        }
         for (&f, &v) in s.spec.fixed.iter().zip(&s.spec.values) {
-            let spacing = (bounds[f][1] - bounds[f][0]) / slicer.count() as f64;
+            let spacing = (bounds[f][1] - bounds[f][0]) / per_axis;
             mean[f] = v;
             cov[f * d + f] = spacing * spacing;
         }

@@ -39,6 +39,22 @@ pub trait Slicer: Sync {
     fn slice(&self, index: usize) -> Result<Slice>;
     /// The world box of every coordinate, `[lo, hi]` per axis, for initialisation.
     fn bounds(&self) -> Vec<[f64; 2]>;
+    /// How many kinds of slice there are (slices of one kind condition on the same axes, e.g.
+    /// PRT's direction and vertex slices); [`SliceChoice::AlternateKinds`](crate::fit::SliceChoice)
+    /// draws them in turn. One kind by default.
+    fn kinds(&self) -> usize {
+        1
+    }
+    /// The kind of slice `index`, in `0..kinds()`.
+    fn kind(&self, _index: usize) -> usize {
+        0
+    }
+    /// Whether the fitter may prepare every slice once and keep it (the default), or must make
+    /// each slice when it is drawn, holding none: for slicers whose slices do not fit in memory
+    /// together (a 20k-vertex mesh at R = 64 is 80M floats per channel).
+    fn keep_prepared(&self) -> bool {
+        true
+    }
 }
 
 /// A single 2D image over a world rectangle (default `[0, 1]²`): fitting a 2D mixture directly

@@ -4,7 +4,7 @@
 
 use gilo_core::synthetic::Rng;
 use gilo_core::{Mixture, ops};
-use gilo_fit::fit::{Budget, FitConfig, Fitter, Objective, Outcome};
+use gilo_fit::fit::{Budget, FitConfig, Fitter, Objective, Outcome, SliceChoice};
 use gilo_fit::slicer::{ImageSlicer, Slicer, VolumeSlicer};
 use gilo_fit::tone::Tone;
 use gilo_image::Filter;
@@ -295,4 +295,65 @@ fn l2_keeps_the_mass_of_sparse_counts_where_l1_loses_it() {
     println!("fitted mass: L1 + D-SSIM {l1:.3}, L2 {l2:.3} (truth 1)");
     assert!((l2 - 1.0).abs() < 0.1, "L2 mass {l2}");
     assert!(l1 < 0.7, "L1 mass {l1}");
+}
+
+/// A slicer seen through a wrapper that declares two kinds (even and odd slices) and, when
+/// `lazy`, asks the fitter to make each slice when drawn.
+struct TwoKinds<'a> {
+    inner: &'a VolumeSlicer,
+    lazy: bool,
+    made: std::sync::atomic::AtomicUsize,
+}
+
+impl Slicer for TwoKinds<'_> {
+    fn dim(&self) -> usize {
+        self.inner.dim()
+    }
+    fn channels(&self) -> usize {
+        self.inner.channels()
+    }
+    fn count(&self) -> usize {
+        self.inner.count()
+    }
+    fn slice(&self, index: usize) -> gilo_core::Result<gilo_fit::slicer::Slice> {
+        self.made.fetch_add(1, Ordering::SeqCst);
+        self.inner.slice(index)
+    }
+    fn bounds(&self) -> Vec<[f64; 2]> {
+        self.inner.bounds()
+    }
+    fn kinds(&self) -> usize {
+        2
+    }
+    fn kind(&self, index: usize) -> usize {
+        index % 2
+    }
+    fn keep_prepared(&self) -> bool {
+        !self.lazy
+    }
+}
+
+#[test]
+fn lazy_slices_alternate_kinds_and_growth_to_a_count() {
+    let mut rng = Rng::new(8);
+    let truth = truth_2d(&mut rng, 12, 1);
+    let slices: Vec<Image> = (0..6).map(|_| render(&truth, 24, 24)).collect();
+    let volume = VolumeSlicer::new(slices, None).unwrap();
+    let cfg = FitConfig { slice_choice: SliceChoice::AlternateKinds, ..quick(Budget::GrowTo(40), 300) };
+    let run = |lazy: bool| {
+        let slicer = TwoKinds { inner: &volume, lazy, made: 0.into() };
+        let mut fitter = Fitter::new(&slicer, cfg.clone(), Backend::Cpu).unwrap();
+        assert_eq!(fitter.state().params.len(), 16, "GrowTo starts from a few lobes");
+        fitter.run(None, &no_stop(), &mut |_| {}).unwrap();
+        (fitter.mixture().unwrap(), slicer.made.load(Ordering::SeqCst), fitter.state().history.clone())
+    };
+    let (kept, made_kept, history) = run(false);
+    let (lazy, made_lazy, _) = run(true);
+    assert_eq!(kept, lazy, "lazy slices give the same bits as prepared ones");
+    assert!(made_lazy > 10 * made_kept, "lazy slices are made when drawn ({made_lazy} vs {made_kept})");
+    assert_eq!(kept.len(), 40, "grown to the count and held");
+    let grown: Vec<usize> = history.iter().map(|h| h.lobes).collect();
+    assert!(grown.windows(2).all(|w| w[1] >= w[0]) && grown[0] < 40, "grew monotonically: {grown:?}");
+    let cap = FitConfig { budget: Budget::GrowTo(0), ..cfg };
+    assert!(Fitter::new(&volume, cap, Backend::Cpu).is_err());
 }

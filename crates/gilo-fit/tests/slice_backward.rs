@@ -209,3 +209,17 @@ fn folded_slice_holds_each_lobe_and_its_images_and_drops_far_ones() {
     let bad = gilo_fit::slice::Folding { maps: vec![], window: vec![[0.0, 1.0]] };
     assert!(SliceSpec::marginal(2, &[0, 1]).unwrap().folded(bad).is_err());
 }
+
+#[test]
+fn prt_slice_kinds_backward_match_finite_differences() {
+    // PRT's 4D kernel K(u, v, s, t): direction slices fix (s, t) and keep the lightmap (u, v);
+    // vertex slices fix (u, v) and keep (s, t) with the square's edges folded.
+    let mut rng = Rng::new(23);
+    let m = random_mixture(&mut rng, 4, 4, 3);
+    let direction = SliceSpec::condition(4, &[2, 3], &[0.55, -0.5]).unwrap();
+    check(&m, &direction, &mut rng);
+    let vertex = SliceSpec::condition(4, &[0, 1], &[0.1, -0.2]).unwrap().folded(square_folding()).unwrap();
+    let (sliced, _) = slice_forward(&m, &vertex).unwrap();
+    assert!(sliced.len() > m.len(), "these wide lobes have images in the window");
+    check(&m, &vertex, &mut rng);
+}

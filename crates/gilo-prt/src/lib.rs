@@ -1,4 +1,4 @@
-//! gilo-prt: precomputed radiance transfer for diffuse meshes (the paper's §5.2), part 1.
+//! gilo-prt: precomputed radiance transfer for diffuse meshes (the paper's §5.2), parts 1 and 2.
 //!
 //! - [`scene`]: the mesh, an optional ground plane, albedos, the BVH and seam groups, with a
 //!   hash that every file records; the built-in `plane-occluders` scene.
@@ -12,12 +12,17 @@
 //!   2D Gaussians), their projection, files and relighting.
 //! - [`streams`]: the per-vertex seeded random streams; [`synthetic_env`]: unseen test maps.
 //! - [`csv`]: the per-vertex CSV interface; [`lightmap`]: per-vertex results baked into an atlas.
+//! - [`charts`], [`kernel_fit`], [`kernel`]: the 4D transport kernel of each lightmap chart,
+//!   fitted from direction and vertex slices, and relit in closed form with a merged splat.
 
+pub mod charts;
 pub mod csv;
 pub mod envfit;
 pub mod envsample;
 pub mod gauss2d;
 pub mod haar;
+pub mod kernel;
+pub mod kernel_fit;
 pub mod lightmap;
 pub mod operator;
 pub mod reference;
