@@ -15,7 +15,7 @@ use gilo_report::write_json;
 use indicatif::{ProgressBar, ProgressStyle};
 use serde_json::json;
 use std::path::{Path, PathBuf};
-use std::sync::Arc;
+use std::sync::Once;
 use std::sync::atomic::{AtomicBool, Ordering};
 
 /// The `gilo fit` subcommands.
@@ -204,19 +204,37 @@ pub fn run_with_checkpoints<'a>(
     let ckpt = checkpoint_path(output);
     let mut fitter =
         if resume { Fitter::resume(slicer, cfg, &ckpt, backend)? } else { Fitter::new(slicer, cfg.clone(), backend)? };
-    let stop = Arc::new(AtomicBool::new(false));
-    let flag = stop.clone();
-    if let Err(e) = ctrlc::set_handler(move || flag.store(true, Ordering::SeqCst)) {
-        tracing::warn!("Ctrl-C handler unavailable: {e}");
+    let start = std::time::Instant::now();
+    if run_fitter(&mut fitter, Some(&ckpt))? == Outcome::Interrupted {
+        eprintln!("gilo: interrupted; checkpoint written to {} (continue with --resume)", ckpt.display());
+        std::process::exit(130);
     }
-    let bar = ProgressBar::new(cfg.iterations as u64);
+    Ok((fitter, start.elapsed().as_secs_f64()))
+}
+
+/// Set by Ctrl-C; the handler is installed on first use, once per process.
+fn stop_flag() -> &'static AtomicBool {
+    static STOP: AtomicBool = AtomicBool::new(false);
+    static HANDLER: Once = Once::new();
+    HANDLER.call_once(|| {
+        if let Err(e) = ctrlc::set_handler(|| STOP.store(true, Ordering::SeqCst)) {
+            tracing::warn!("Ctrl-C handler unavailable: {e}");
+        }
+    });
+    &STOP
+}
+
+/// Runs `fitter` until it finishes or Ctrl-C stops it (checkpoints to `checkpoint`, if given,
+/// as the fit's settings ask and on Ctrl-C), with a progress bar.
+pub fn run_fitter(fitter: &mut Fitter, checkpoint: Option<&Path>) -> Result<Outcome, GiloError> {
+    let iterations = fitter.state().config.iterations;
+    let bar = ProgressBar::new(iterations as u64);
     bar.set_style(
         ProgressStyle::with_template("{bar:30} {pos}/{len} [{elapsed_precise}<{eta_precise}] {msg}")
             .unwrap_or_else(|_| ProgressStyle::default_bar()),
     );
     bar.set_position(fitter.state().iteration as u64);
-    let start = std::time::Instant::now();
-    let outcome = fitter.run(Some(&ckpt), &stop, &mut |p| {
+    let outcome = fitter.run(checkpoint, stop_flag(), &mut |p| {
         bar.set_position(p.iteration as u64);
         bar.set_message(format!(
             "loss {:.4e}  PSNR {}  relL2 {}  lobes {}",
@@ -227,11 +245,7 @@ pub fn run_with_checkpoints<'a>(
         ));
     })?;
     bar.finish_and_clear();
-    if outcome == Outcome::Interrupted {
-        eprintln!("gilo: interrupted; checkpoint written to {} (continue with --resume)", ckpt.display());
-        std::process::exit(130);
-    }
-    Ok((fitter, start.elapsed().as_secs_f64()))
+    Ok(outcome)
 }
 
 fn fit(slicer: &dyn Slicer, o: &FitOptions, hdr: bool, source: &str) -> Result<(), GiloError> {

@@ -4,14 +4,15 @@ use crate::args::parse_size;
 use clap::{Args, Subcommand};
 use gilo_core::io::Shard;
 use gilo_core::io::{read_mixture, write_mixture};
-use gilo_core::{CullPolicy, GiloError, Mixture};
-use gilo_fit::fit::{Budget, FitConfig, Objective, checkpoint_path};
+use gilo_core::{CullPolicy, GiloError};
+use gilo_fit::fit::{Budget, FitConfig, Fitter, Objective, Outcome, checkpoint_path};
 use gilo_image::Filter;
 use gilo_poisson::boundary::{SpanValues, read_boundary};
 use gilo_poisson::harmonic::{self, CHECK_INSET, CHECK_SAMPLES, Harmonic};
 use gilo_poisson::kernel::{DISK_RECIPE, finish_kernel, fit_config, kernel_domain, kernel_slicer};
 use gilo_poisson::reference::{ReferenceSpec, harmonic_measure_part};
 use gilo_poisson::solve::{DEFAULT_BUDGET, SolveSettings, Solver};
+use gilo_poisson::target::{UnseenTarget, fit_to_unseen_target, slice_target, unseen_rel_l2};
 use gilo_poisson::wos::WosOptions;
 use gilo_poisson::{Domain, ReferenceVolume, wos};
 use gilo_raster::Backend;
@@ -107,16 +108,25 @@ pub struct FitArgs {
     /// Lobe budget (the paper uses 1200–3000).
     #[arg(long, conflicts_with = "target_rel_l2", required_unless_present = "target_rel_l2")]
     gaussians: Option<usize>,
-    /// Grow the kernel until its own relative L2 error, beyond the reference's Monte Carlo
-    /// noise, falls to this: the fit stops when its error against the slices reaches
-    /// √(E² + noise²) (both are printed). The finished kernel is then solved on exact harmonic
-    /// solutions it never saw (`unseen_rel_l2`), with a warning when those miss E.
+    /// Grow the kernel until it meets this relative L2 error E on boundary values it never saw:
+    /// the largest interior error of its solves of exact harmonic solutions (x² − y²,
+    /// Re (x+iy)³, eˣ cos y; printed as `unseen_rel_l2`). Round 1 grows lobes until the error
+    /// against the slices reaches √(E² + noise²), noise being the reference's Monte Carlo noise;
+    /// while the unseen error misses E, each further round continues from the last kernel with a
+    /// slice target tightened by E/unseen (by 10–50%). The rounds stop when E is met, when the
+    /// next slice target would fall below the noise floor (a reference with more walks is
+    /// needed), at --max-gaussians or at --max-rounds. The kernel with the lowest unseen error
+    /// is written; `target_met` and `stopped_because` in the summary (and a warning) say
+    /// whether E was met and why not.
     #[arg(long)]
     target_rel_l2: Option<f64>,
     /// Lobe cap for --target-rel-l2.
     #[arg(long, default_value_t = 3000)]
     max_gaussians: usize,
-    /// Iterations (each a batch of 8 slices).
+    /// Round cap for --target-rel-l2 (round 1 included).
+    #[arg(long, default_value_t = 4)]
+    max_rounds: usize,
+    /// Iterations (each a batch of 8 slices); with --target-rel-l2, the cap of each round.
     #[arg(long, default_value_t = DISK_RECIPE.iterations)]
     iters: usize,
     /// Seed.
@@ -132,7 +142,8 @@ pub struct FitArgs {
     /// Output kernel (.json or .safetensors); the checkpoint sits beside it.
     #[arg(short, long)]
     output: PathBuf,
-    /// Resume from the checkpoint beside the output (after Ctrl-C, which leaves one).
+    /// Resume from the checkpoint beside the output (after Ctrl-C, which leaves one). With
+    /// --target-rel-l2 the checkpoint holds round 1; later rounds rerun from its end.
     #[arg(long)]
     resume: bool,
     /// Checkpoint every this many iterations.
@@ -286,78 +297,93 @@ fn reference(a: ReferenceArgs) -> Result<(), GiloError> {
     Ok(())
 }
 
-/// The kernel's largest interior rel L2 on exact harmonic solutions (x² − y², Re (x+iy)³, eˣ cos y:
-/// boundary values no fit sees), normalised solves at 128², or the reference's size if larger.
-fn unseen_error(kernel: &Mixture, domain: &Domain, reference_res: u32, backend: Backend) -> Result<f64, GiloError> {
-    let res = reference_res.max(128);
-    let solver = Solver::new(kernel, domain, (res, res), &SolveSettings::exact(backend))?;
-    let mut worst = 0.0f64;
-    for f in Harmonic::ALL.into_iter().filter(|f| *f != Harmonic::One) {
-        worst = worst.max(harmonic::check(&solver, f, CHECK_SAMPLES, CHECK_INSET)?.all.rel_l2);
+/// `gilo poisson fit`: a fixed lobe budget, or rounds to an unseen error target
+/// ([`gilo_poisson::target`]); the kernel is written atomically, then one JSON summary.
+fn fit(a: FitArgs) -> Result<(), GiloError> {
+    gilo_core::io::Format::from_path(&a.output)?;
+    let domain = Domain::load(&a.domain)?;
+    let reference = ReferenceVolume::load(&a.reference)?;
+    if reference.z_spans != domain.z_spans() {
+        return Err(GiloError::Format(
+            "its z spans are not the domain's (a reference of another domain, or of the older boundary \
+             parameter with one z per point of an open curve): remake it with gilo poisson reference"
+                .into(),
+        )
+        .in_file(&a.reference));
     }
-    Ok(worst)
+    let noise = reference.noise_rel_l2();
+    let slicer = kernel_slicer(&reference)?;
+    let config = |budget| FitConfig {
+        checkpoint_every: a.checkpoint_every,
+        objective: a.objective,
+        ..fit_config(budget, a.iters, a.seed)
+    };
+    let start = std::time::Instant::now();
+    let (kernel, eval, unseen, target) = match crate::fit::budget(a.gaussians, None, a.target_rel_l2, a.max_gaussians)?
+    {
+        Budget::TargetRelL2 { rel_l2, max_lobes } => {
+            let slice_target = slice_target(rel_l2, noise);
+            tracing::info!(target = rel_l2, noise, slice_target, "the kernel's error target");
+            let config = config(Budget::TargetRelL2 { rel_l2: slice_target, max_lobes });
+            let ckpt = checkpoint_path(&a.output);
+            let first = if a.resume {
+                Fitter::resume(&slicer, &config, &ckpt, a.backend)?
+            } else {
+                Fitter::new(&slicer, config, a.backend)?
+            };
+            let target = UnseenTarget { rel_l2, max_rounds: a.max_rounds };
+            let t = fit_to_unseen_target(first, &slicer, &domain, &reference, &target, &mut |k, fitter| {
+                if crate::fit::run_fitter(fitter, (k == 1).then_some(ckpt.as_path()))? == Outcome::Interrupted {
+                    eprintln!(
+                        "gilo: interrupted in round {k}; checkpoint of round 1 at {} (--resume reruns the later \
+                             rounds from it)",
+                        ckpt.display()
+                    );
+                    std::process::exit(130);
+                }
+                Ok(())
+            })?;
+            if !t.stop.met() {
+                tracing::warn!(
+                    target = rel_l2,
+                    unseen = t.unseen_rel_l2,
+                    noise,
+                    "the kernel misses the target on boundary values it never saw (exact harmonic solutions): {}; \
+                         the kernel with the lowest unseen error is written",
+                    t.stop
+                );
+            }
+            let summary = json!({"target_rel_l2": rel_l2, "target_met": t.stop.met(), "stopped_because": t.stop.to_string(),
+                                     "best_round": t.best_round + 1, "rounds": t.rounds});
+            (t.kernel, t.eval, Some(t.unseen_rel_l2), Some(summary))
+        }
+        budget => {
+            let (fitter, _) =
+                crate::fit::run_with_checkpoints(&slicer, &config(budget), a.backend, &a.output, a.resume)?;
+            let (kernel, eval) = finish_kernel(&fitter, &domain, &reference)?;
+            // Measured before the kernel is written; a failure here is reported, not fatal.
+            let unseen = unseen_rel_l2(&kernel, &domain, reference.width, a.backend)
+                .map_err(|e| tracing::warn!(error = %e, "could not solve the exact harmonic checks"))
+                .ok();
+            (kernel, eval, unseen, None)
+        }
+    };
+    write_mixture(&a.output, &kernel)?;
+    let _ = std::fs::remove_file(checkpoint_path(&a.output));
+    let mut summary = json!({"lobes": kernel.len(), "psnr_db": eval.psnr_db, "rel_l2": eval.rel_l2, "unseen_rel_l2": unseen,
+                             "reference_noise_rel_l2": noise, "seconds": start.elapsed().as_secs_f64()});
+    if let (Some(map), Some(serde_json::Value::Object(extra))) = (summary.as_object_mut(), target) {
+        map.extend(extra);
+    }
+    println!("{summary}");
+    Ok(())
 }
 
 /// Runs one `gilo poisson` subcommand.
 pub fn run(cmd: PoissonCommand) -> Result<(), GiloError> {
     match cmd {
         PoissonCommand::Reference(a) => reference(a)?,
-        PoissonCommand::Fit(a) => {
-            gilo_core::io::Format::from_path(&a.output)?;
-            let domain = Domain::load(&a.domain)?;
-            let reference = ReferenceVolume::load(&a.reference)?;
-            if reference.z_spans != domain.z_spans() {
-                return Err(GiloError::Format(
-                    "its z spans are not the domain's (a reference of another domain, or of the older boundary \
-                     parameter with one z per point of an open curve): remake it with gilo poisson reference"
-                        .into(),
-                )
-                .in_file(&a.reference));
-            }
-            let noise = reference.noise_rel_l2();
-            let budget = match crate::fit::budget(a.gaussians, None, a.target_rel_l2, a.max_gaussians)? {
-                Budget::TargetRelL2 { rel_l2, max_lobes } => {
-                    tracing::info!(
-                        target = rel_l2,
-                        noise,
-                        slice_target = rel_l2.hypot(noise),
-                        "the kernel's error target"
-                    );
-                    Budget::TargetRelL2 { rel_l2: rel_l2.hypot(noise), max_lobes }
-                }
-                other => other,
-            };
-            let config = FitConfig {
-                checkpoint_every: a.checkpoint_every,
-                objective: a.objective,
-                ..fit_config(budget, a.iters, a.seed)
-            };
-            let slicer = kernel_slicer(&reference)?;
-            let (fitter, seconds) = crate::fit::run_with_checkpoints(&slicer, &config, a.backend, &a.output, a.resume)?;
-            let (kernel, eval) = finish_kernel(&fitter, &domain, &reference)?;
-            // Measured before the kernel is written; a failure here is reported, not fatal.
-            let unseen = unseen_error(&kernel, &domain, reference.width, a.backend)
-                .map_err(|e| tracing::warn!(error = %e, "could not solve the exact harmonic checks"))
-                .ok();
-            write_mixture(&a.output, &kernel)?;
-            let _ = std::fs::remove_file(checkpoint_path(&a.output));
-            if let (Some(target), Some(unseen)) = (a.target_rel_l2, unseen)
-                && unseen > target
-            {
-                tracing::warn!(
-                    target,
-                    unseen,
-                    noise,
-                    "the kernel meets its slice target, but not the target on boundary values it never saw \
-                     (exact harmonic solutions); more lobes, or a finer or less noisy reference, are needed"
-                );
-            }
-            println!(
-                "{}",
-                json!({"lobes": kernel.len(), "psnr_db": eval.psnr_db, "rel_l2": eval.rel_l2, "unseen_rel_l2": unseen,
-                       "reference_noise_rel_l2": noise, "seconds": seconds})
-            );
-        }
+        PoissonCommand::Fit(a) => fit(a)?,
         PoissonCommand::Solve(a) => {
             let kernel = read_mixture(&a.kernel)?;
             let domain = kernel_domain(&kernel).map_err(|e| e.in_file(&a.kernel))?;

@@ -16,7 +16,8 @@
 //! * [`boundary`], [`kernel`], [`solve`]: boundary values as 1D mixtures, the 3D kernel fit, and
 //!   the closed-form solve with culling and the interior mask; [`inverse`]: boundary values from a
 //!   target solution, through the differentiable solve; [`harmonic`]: exact solutions on any
-//!   domain for checking kernels; [`demo`]: the experiment of
+//!   domain for checking kernels; [`target`]: the kernel fit in rounds until it meets an error
+//!   target on those unseen solutions, or the reference's noise forbids it; [`demo`]: the experiment of
 //!   `gilo poisson demo` and of the Poisson section of `gilo demo`.
 
 pub mod baselines;
@@ -31,6 +32,7 @@ pub mod kernel;
 pub mod reference;
 mod shapes;
 pub mod solve;
+pub mod target;
 pub mod wos;
 
 pub use domain::{Curve, Domain};
