@@ -334,11 +334,8 @@ fn fit(a: FitArgs) -> Result<(), GiloError> {
             let target = UnseenTarget { rel_l2, max_rounds: a.max_rounds };
             let t = fit_to_unseen_target(first, &slicer, &domain, &reference, &target, &mut |k, fitter| {
                 if crate::fit::run_fitter(fitter, (k == 1).then_some(ckpt.as_path()))? == Outcome::Interrupted {
-                    eprintln!(
-                        "gilo: interrupted in round {k}; checkpoint of round 1 at {} (--resume reruns the later \
-                             rounds from it)",
-                        ckpt.display()
-                    );
+                    let then = if k == 1 { "continue with --resume" } else { "--resume reruns the rounds after it" };
+                    eprintln!("gilo: interrupted in round {k}; checkpoint of round 1 at {} ({then})", ckpt.display());
                     std::process::exit(130);
                 }
                 Ok(())

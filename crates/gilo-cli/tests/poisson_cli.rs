@@ -43,6 +43,36 @@ fn every_poisson_subcommand_runs_end_to_end() {
     );
     let lobes = g["lobes"].as_u64().unwrap();
     assert!((16..=48).contains(&lobes), "{lobes}");
+    // The loose target is met on the unseen harmonic checks in round 1.
+    assert_eq!((&g["target_met"], g["rounds"].as_array().unwrap().len()), (&true.into(), 1), "{g}");
+    assert!(g["unseen_rel_l2"].as_f64().unwrap() <= 0.6, "{g}");
+    // A target far below the reference's noise is a result, not bad input: the rounds stop at
+    // the noise floor, say so, and the best kernel is written.
+    let floor = path(&d, "floor.json");
+    let o = gilo(&[
+        "poisson",
+        "fit",
+        "--domain",
+        "disk",
+        "--target-rel-l2",
+        "0.001",
+        "--max-gaussians",
+        "400",
+        "--iters",
+        "400",
+        "--reference",
+        &reference,
+        "-o",
+        &floor,
+    ]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    let h = json(&o);
+    assert_eq!(h["target_met"], false, "{h}");
+    assert!(h["stopped_because"].as_str().unwrap().contains("noise floor"), "{h}");
+    assert!(err.contains("misses the target") && err.contains("noise floor"), "{err}");
+    let written = gilo_core::io::read_mixture(Path::new(&floor)).unwrap();
+    assert_eq!(written.len() as u64, h["lobes"].as_u64().unwrap());
+    assert_eq!(written.meta["target_fit"]["target_met"], false);
     // Both report their error on exact harmonic solutions they never saw (a coarse, noisy
     // reference: far above 2%, but finite and below the useless level of 1).
     for fit in [&f, &g] {
