@@ -1,7 +1,8 @@
 //! The kernel fit to an error target on unseen boundary values (`gilo_poisson::target`), on a
 //! tiny, noisy disk reference: a loose target is met in round 1; a middling one needs further
 //! rounds, each continuing from the last kernel, and is met there; a target no kernel of this
-//! reference can resolve stops at the noise floor and still gives the best kernel it saw.
+//! reference can resolve stops at the noise floor and still gives the best kernel it saw. The
+//! rounds give the same bits on any number of threads.
 
 use gilo_fit::fit::{Budget, Fitter};
 use gilo_poisson::kernel::{fit_config, kernel_slicer};
@@ -54,6 +55,12 @@ fn rounds_stop_at_the_target_or_at_the_noise_floor() {
     assert!(middling.rounds.len() >= 2 && middling.unseen_rel_l2 <= 0.15);
     assert!(middling.rounds[0].unseen_rel_l2 > 0.15, "round 1 alone must miss it: {:?}", middling.rounds[0]);
     check_best(&domain, &reference, &middling);
+    // Seeded rounds: the same kernel and rounds on one thread as on the default pool.
+    let one_thread = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap();
+    let again = one_thread.install(|| fit(&domain, &reference, 0.15));
+    assert_eq!(again.kernel, middling.kernel);
+    let lobes = |t: &TargetFit| t.rounds.iter().map(|r| (r.lobes, r.iterations, r.unseen_rel_l2)).collect::<Vec<_>>();
+    assert_eq!(lobes(&again), lobes(&middling));
 
     // E far below the noise: the kernel's error cannot be resolved that finely.
     let impossible = fit(&domain, &reference, 1e-3);
