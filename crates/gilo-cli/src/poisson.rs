@@ -111,13 +111,13 @@ pub struct FitArgs {
     /// Grow the kernel until it meets this relative L2 error E on boundary values it never saw:
     /// the largest interior error of its solves of exact harmonic solutions (x² − y²,
     /// Re (x+iy)³, eˣ cos y; printed as `unseen_rel_l2`). Round 1 grows lobes until the error
-    /// against the slices reaches √(E² + noise²), noise being the reference's Monte Carlo noise;
-    /// while the unseen error misses E, each further round continues from the last kernel with a
-    /// slice target tightened by E/unseen (by 10–50%). The rounds stop when E is met, when the
-    /// next slice target would fall below the noise floor (a reference with more walks is
-    /// needed), at --max-gaussians or at --max-rounds. The kernel with the lowest unseen error
-    /// is written; `target_met` and `stopped_because` in the summary (and a warning) say
-    /// whether E was met and why not.
+    /// against the slices reaches √(E² + n²), n being the reference's Monte Carlo noise. While
+    /// the unseen error misses E, each further round continues from the last kernel, aiming at
+    /// the kernel's own share √(s² − n²) of the slice error s times E/unseen (10–50% lower).
+    /// The rounds stop when E is met; when the next round would aim below n, the noise floor (a
+    /// reference with more walks is needed); at --max-gaussians; or at --max-rounds. The kernel
+    /// with the lowest unseen error is written and the exit code is 0; `target_met` and
+    /// `stopped_because` in the summary (and a warning) say whether E was met and why not.
     #[arg(long)]
     target_rel_l2: Option<f64>,
     /// Lobe cap for --target-rel-l2.
