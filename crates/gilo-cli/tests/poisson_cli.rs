@@ -145,6 +145,16 @@ fn bad_poisson_input_names_the_file_and_exits_2() {
             "square.ref.safetensors".into(),
         ),
     ];
+    // A target that is not a positive number, or no round at all, is refused before fitting.
+    let square = path(&d, "square.ref.safetensors");
+    let target_cases = [
+        (["--target-rel-l2=-0.02", "--max-rounds=4"], "unseen error target"),
+        (["--target-rel-l2=0.02", "--max-rounds=0"], "round cap"),
+    ];
+    let cases = cases.into_iter().chain(target_cases.map(|(options, needle)| {
+        let fixed = ["poisson", "fit", "--domain", "square", "--reference", &square, "-o", &out];
+        (fixed.iter().chain(&options).map(|s| s.to_string()).collect(), needle.to_string())
+    }));
     for (args, needle) in cases {
         let args: Vec<&str> = args.iter().map(String::as_str).collect();
         let o = gilo(&args);

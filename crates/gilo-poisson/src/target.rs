@@ -169,10 +169,13 @@ pub fn fit_to_unseen_target<'a>(
     run: &mut dyn FnMut(usize, &mut Fitter<'a>) -> Result<()>,
 ) -> Result<TargetFit> {
     let e = target.rel_l2;
-    if !(e.is_finite() && e > 0.0 && target.max_rounds > 0) {
-        return Err(GiloError::InvalidArgument(
-            "the unseen error target must be positive and finite, and the round cap at least 1".into(),
-        ));
+    if !(e.is_finite() && e > 0.0) {
+        return Err(GiloError::InvalidArgument(format!(
+            "the unseen error target must be positive and finite, not {e}"
+        )));
+    }
+    if target.max_rounds == 0 {
+        return Err(GiloError::InvalidArgument("the round cap must be at least 1".into()));
     }
     let base = first.state().config.clone();
     let Budget::TargetRelL2 { rel_l2: mut round_target, max_lobes } = base.budget else {
