@@ -213,7 +213,7 @@ pub fn run_with_checkpoints<'a>(
 }
 
 /// Set by Ctrl-C; the handler is installed on first use, once per process.
-fn stop_flag() -> &'static AtomicBool {
+pub fn stop_flag() -> &'static AtomicBool {
     static STOP: AtomicBool = AtomicBool::new(false);
     static HANDLER: Once = Once::new();
     HANDLER.call_once(|| {

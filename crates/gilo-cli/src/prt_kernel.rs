@@ -14,12 +14,10 @@ use gilo_prt::operator::{OperatorData, read_operator};
 use gilo_raster::render::Backend;
 use serde_json::{Value, json};
 use std::path::{Path, PathBuf};
-use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
 /// Default lightmap atlas resolution of a kernel fit.
-pub const DEFAULT_ATLAS_RES: u32 = 256;
+pub const DEFAULT_ATLAS_RES: u32 = 128;
 
 /// `gilo prt fit`.
 #[derive(Args)]
@@ -76,11 +74,7 @@ pub fn fit(a: KernelFitArgs) -> Result<(), GiloError> {
     let atlas = ChartAtlas::new(&scene, a.atlas_res)?;
     let atlas_seconds = start.elapsed().as_secs_f64();
     tracing::info!(charts = atlas.charts.len(), atlas_res = a.atlas_res, "fitting one 4D kernel per chart");
-    let stop = Arc::new(AtomicBool::new(false));
-    let flag = stop.clone();
-    if let Err(e) = ctrlc::set_handler(move || flag.store(true, Ordering::SeqCst)) {
-        tracing::warn!("Ctrl-C handler unavailable: {e}");
-    }
+    let stop = crate::fit::stop_flag();
     let checkpoint = gilo_fit::fit::checkpoint_path(&a.output).with_extension("safetensors");
     let bar = progress_bar(atlas.charts.len() as u64);
     bar.set_message("charts");
@@ -90,7 +84,7 @@ pub fn fit(a: KernelFitArgs) -> Result<(), GiloError> {
         &options,
         a.backend,
         Some(Checkpointing { path: &checkpoint, resume: a.resume }),
-        &stop,
+        stop,
         &|done| bar.set_position(done as u64),
     )?;
     bar.finish_and_clear();

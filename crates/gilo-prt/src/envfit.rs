@@ -72,17 +72,25 @@ pub fn octahedral_folding() -> Folding {
 }
 
 /// A point of the plane folded into `[0, 1]²` by the square's edge gluing (the same direction).
-pub fn fold_into_square(mut p: [f64; 2]) -> [f64; 2] {
+pub fn fold_into_square(p: [f64; 2]) -> [f64; 2] {
+    fold_with_sign(p).0
+}
+
+/// [`fold_into_square`] with the sign of the composed map's linear part: each step is a
+/// half-turn about an edge midpoint (`x ↦ −x + 2c`), so the sign is `(−1)^steps`.
+pub fn fold_with_sign(mut p: [f64; 2]) -> ([f64; 2], f64) {
+    let mut sign = 1.0;
     for _ in 0..64 {
         p = match p {
             [s, t] if s > 1.0 => [2.0 - s, 1.0 - t],
             [s, t] if s < 0.0 => [-s, 1.0 - t],
             [s, t] if t > 1.0 => [1.0 - s, 2.0 - t],
             [s, t] if t < 0.0 => [1.0 - s, -t],
-            inside => return inside,
+            inside => return (inside, sign),
         };
+        sign = -sign;
     }
-    [p[0].clamp(0.0, 1.0), p[1].clamp(0.0, 1.0)]
+    ([p[0].clamp(0.0, 1.0), p[1].clamp(0.0, 1.0)], sign)
 }
 
 /// The standard normal CDF `Φ(z) = ½ erfc(−z/√2)`.

@@ -16,7 +16,7 @@
 //! ([`SliceChoice::AlternateKinds`]), each chart with its own seeded fit.
 
 use crate::charts::{Chart, ChartAtlas};
-use crate::envfit::octahedral_folding;
+use crate::envfit::{fold_with_sign, octahedral_folding};
 use crate::transport::Transport;
 use gilo_core::{GiloError, Mixture, Result};
 use gilo_fit::fit::{Budget, FitConfig, Fitter, Objective, Outcome, SliceChoice};
@@ -333,6 +333,7 @@ pub fn fit_kernel(
         }
         let mut m = fitter.mixture()?;
         m.set_out_dim(Some(2))?;
+        fold_lobes_into_square(&mut m);
         let fit = ChartFit { lobes: m.len(), rel_l2: fitter.evaluate()?.rel_l2, iterations: fitter.state().iteration };
         tracing::debug!(chart, vertices = slicer.chart.vertices.len(), ?fit, "chart fitted");
         let mut done = done.lock().map_err(poisoned)?;
@@ -349,6 +350,25 @@ pub fn fit_kernel(
     }
     let (parts, fits): (Vec<Mixture>, Vec<ChartFit>) = done.into_iter().flatten().unzip();
     Ok((Outcome::Finished, Some((ChartKernels::join(&parts, c)?, fits))))
+}
+
+/// Moves every lobe whose (s, t) centre lies outside the square to its image inside (the same
+/// function on the square, whose edges are glued): the mean by [`fold_with_sign`], and under a
+/// half-turn the covariance between (u, v) and (s, t) changes sign. The closed-form apply then
+/// meets the environment where its lobes are, not only its fold images near the edges.
+pub fn fold_lobes_into_square(m: &mut Mixture) {
+    for i in 0..m.len() {
+        let mean = &mut m.means_mut()[i * 4..i * 4 + 4];
+        let (folded, sign) = fold_with_sign([mean[2], mean[3]]);
+        mean[2..].copy_from_slice(&folded);
+        if sign < 0.0 {
+            let cov = &mut m.covs_mut()[i * 16..i * 16 + 16];
+            for (r, k) in [(0, 2), (0, 3), (1, 2), (1, 3)] {
+                cov[r * 4 + k] = -cov[r * 4 + k];
+                cov[k * 4 + r] = -cov[k * 4 + r];
+            }
+        }
+    }
 }
 
 fn poisoned<T>(_: T) -> GiloError {

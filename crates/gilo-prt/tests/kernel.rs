@@ -283,3 +283,29 @@ fn an_interrupted_fit_resumes_to_the_same_kernel() {
     );
     assert!(refused.unwrap_err().to_string().contains("another fit"));
 }
+
+#[test]
+fn lobes_folded_into_the_square_are_the_same_function_on_it() {
+    use gilo_fit::slice::{SliceSpec, slice_forward};
+    use gilo_prt::kernel_fit::fold_lobes_into_square;
+    let mut rng = Rng::new(4);
+    let mut m = Mixture::new_kernel(4, 2, 1).unwrap();
+    for mean in [[0.4, 0.5, 1.2, 0.3], [0.5, 0.4, -0.15, 1.1], [0.6, 0.6, 0.5, 0.5]] {
+        let l = gilo_core::synthetic::random_mixture(&mut rng, 1, 4, 1, 0.03, 0.08).unwrap();
+        m.push(&[1.0], &mean, l.lobe(0).cov).unwrap();
+    }
+    let mut folded = m.clone();
+    fold_lobes_into_square(&mut folded);
+    assert!(folded.means().chunks(4).all(|p| (0.0..=1.0).contains(&p[2]) && (0.0..=1.0).contains(&p[3])));
+    assert_eq!(folded.means()[8..], m.means()[8..], "a lobe inside stays");
+    for uv in [[0.45, 0.5], [0.55, 0.42]] {
+        let spec = SliceSpec::condition(4, &[0, 1], &uv).unwrap().folded(octahedral_folding()).unwrap();
+        let (a, _) = slice_forward(&m, &spec).unwrap();
+        let (b, _) = slice_forward(&folded, &spec).unwrap();
+        for p in [[0.1, 0.2], [0.9, 0.35], [0.95, 0.95], [0.05, 0.9], [0.5, 0.02]] {
+            let (x, y) = (a.eval(&p).unwrap()[0], b.eval(&p).unwrap()[0]);
+            // Equal up to the images beyond the first ring, which neither image set holds.
+            assert!((x - y).abs() <= 2e-3 * x.abs().max(1e-3), "at {uv:?}, {p:?}: {x} vs {y}");
+        }
+    }
+}
