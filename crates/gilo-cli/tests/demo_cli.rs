@@ -47,8 +47,9 @@ fn demo_page_references_images_and_plots_that_parse() {
 
     let images = sources(&html);
     // Five images per case, three cases per domain, two domains; three harmonic error maps per
-    // domain, four domains; the spectral swatches, and the spectral render (reference, HWSS, FWD).
-    assert_eq!(images.len(), 5 * 3 * 2 + 3 * 4 + 1 + 3, "{images:?}");
+    // domain, four domains; three PRT lightmaps; the spectral swatches, and the spectral render
+    // (reference, HWSS, FWD).
+    assert_eq!(images.len(), 5 * 3 * 2 + 3 * 4 + 3 + 1 + 3, "{images:?}");
     for src in &images {
         let image = gilo_image::Image::read(&d.join(src)).unwrap_or_else(|e| panic!("{src}: {e}"));
         assert!(image.width > 0 && image.height > 0 && image.data.iter().all(|v| v.is_finite()), "{src}");
@@ -83,6 +84,16 @@ fn demo_page_references_images_and_plots_that_parse() {
                 "{domain}: {row}"
             );
         }
+    }
+    let prt = report["prt"]["methods"].as_array().unwrap();
+    assert_eq!(prt.len(), 6 + 2, "six baselines and two kernels");
+    for m in prt {
+        let e = m["rel_mse"].as_f64().unwrap();
+        assert!(e.is_finite() && e > 0.0 && e < 1.0, "{m}");
+    }
+    let kernels: Vec<_> = prt.iter().filter(|m| m["method"] == "kernel").collect();
+    for (k, f) in kernels.iter().zip([9.0, 16.0]) {
+        assert!((k["floats_per_vertex"].as_f64().unwrap() - f).abs() < 0.5, "{k}");
     }
     assert_eq!(report["spectral"]["rows"].as_array().unwrap().len(), 3 * 2);
     let render = report["spectral"]["render"]["estimators"].as_array().unwrap();

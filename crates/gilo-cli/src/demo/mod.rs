@@ -4,6 +4,8 @@
 //! * [`poisson`]: the disk and the star with the shipped kernels, against the closed form and a
 //!   WoS reference: images, errors, solve times, the WoS time for equal error, speed against error;
 //!   then all four shipped kernels (with the occluder and the slit) on exact harmonic solutions.
+//! * [`prt`]: 4D transport kernels per lightmap chart on the built-in plane-occluders scene,
+//!   relit in closed form against the exact transport, SH, Haar and 2D Gaussians; lightmaps.
 //! * [`spectral`]: the fitted fluorescent material against its measured matrix: ΔE00 under
 //!   several illuminants and a swatch image.
 //! * [`algebra`]: apply (with and without culling) and compose on the embedded operator data,
@@ -13,6 +15,7 @@
 
 mod algebra;
 mod poisson;
+mod prt;
 mod spectral;
 
 use clap::Args;
@@ -53,8 +56,9 @@ pub(crate) fn embedded(name: &str, bytes: &[u8]) -> Result<Mixture, GiloError> {
 type Section = (&'static str, &'static str, fn(&DemoArgs, &Path, &mut HtmlPage) -> Result<Value, GiloError>);
 
 /// The sections, in page order.
-const SECTIONS: [Section; 3] = [
+const SECTIONS: [Section; 4] = [
     ("poisson", "Poisson: four domains", poisson::section),
+    ("prt", "PRT: 4D kernels per chart", prt::section),
     ("spectral", "spectral: fluorescent material", spectral::section),
     ("algebra", "operator algebra", algebra::section),
 ];
