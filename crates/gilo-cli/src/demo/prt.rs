@@ -30,7 +30,7 @@ use std::time::Instant;
 const GROUND: u32 = 12;
 const OCT_RES: usize = 8;
 const ATLAS: u32 = 64;
-const ITERATIONS: usize = 400;
+const ITERATIONS: usize = 1200;
 
 /// Relative MSE over vertices and channels.
 fn rel_mse(x: &[[f64; 3]], reference: &[[f64; 3]]) -> f64 {
