@@ -135,8 +135,10 @@ pub(super) fn section(_: &DemoArgs, out: &Path, page: &mut HtmlPage) -> Result<V
     ));
     page.table(&["method", "floats per vertex", "rel MSE against exact", "fit s"], &table);
     page.paragraph(&format!(
-        "The {ATLAS}² lightmap at F = 16: exact (baked from the vertex values), the kernel's merged masked splat, \
-         and |difference| at 10× the scale (grey levels)."
+        "The {ATLAS}² lightmap at F = 16: exact (baked from the vertex values, dilated 2 texels past each chart), \
+         the kernel's merged masked splat, and |difference| at 10× the scale (grey levels). The difference shows \
+         where this kernel falls short of SH: the boxes' shadows on the ground, a thin sheet in (u, v, s, t) that \
+         few Gaussians cover, and the small box faces."
     ));
     page.images(&images.iter().map(|(a, b)| (*a, b.as_str())).collect::<Vec<_>>());
     Ok(json!({"vertices": transport.vertices, "oct_res": OCT_RES, "atlas": ATLAS, "methods": rows,
