@@ -97,7 +97,21 @@ pub fn fit(a: KernelFitArgs) -> Result<(), GiloError> {
     let weight: usize = chart_vertices.iter().sum();
     let slice_rel_mse = fits.iter().zip(&chart_vertices).map(|(f, &v)| f.rel_l2 * f.rel_l2 * v as f64).sum::<f64>()
         / weight.max(1) as f64;
-    let stats = json!({"seconds": seconds, "atlas_seconds": atlas_seconds, "charts": atlas.charts.len(),
+    let target_met = match size {
+        KernelSize::TargetRelMse(e) => {
+            let met = slice_rel_mse <= e;
+            if !met {
+                tracing::warn!(
+                    target = e,
+                    reached = slice_rel_mse,
+                    "the charts' slices missed the relative MSE target (more --iters, or a looser target)"
+                );
+            }
+            Some(met)
+        }
+        KernelSize::FloatsPerVertex(_) => None,
+    };
+    let stats = json!({"seconds": seconds, "target_met": target_met, "atlas_seconds": atlas_seconds, "charts": atlas.charts.len(),
                        "lobes": kernels.mixture.len(), "slice_rel_mse": slice_rel_mse,
                        "worst_chart_rel_l2": fits.iter().map(|f| f.rel_l2).fold(0.0, f64::max),
                        "iterations_per_chart": a.iters, "size": format!("{size:?}"), "threads": rayon::current_num_threads()});
