@@ -97,21 +97,23 @@ pub fn fit(a: KernelFitArgs) -> Result<(), GiloError> {
     let weight: usize = chart_vertices.iter().sum();
     let slice_rel_mse = fits.iter().zip(&chart_vertices).map(|(f, &v)| f.rel_l2 * f.rel_l2 * v as f64).sum::<f64>()
         / weight.max(1) as f64;
-    let target_met = match size {
+    // Each chart grows to its own target, so the target is met when every chart met it.
+    let charts_missing_target = match size {
         KernelSize::TargetRelMse(e) => {
-            let met = slice_rel_mse <= e;
-            if !met {
+            let missed = fits.iter().filter(|f| f.rel_l2 > e.sqrt()).count();
+            if missed > 0 {
                 tracing::warn!(
                     target = e,
-                    reached = slice_rel_mse,
-                    "the charts' slices missed the relative MSE target (more --iters, or a looser target)"
+                    charts = missed,
+                    "charts whose slices missed the relative MSE target (more --iters, or a looser target)"
                 );
             }
-            Some(met)
+            Some(missed)
         }
         KernelSize::FloatsPerVertex(_) => None,
     };
-    let stats = json!({"seconds": seconds, "target_met": target_met, "atlas_seconds": atlas_seconds, "charts": atlas.charts.len(),
+    let stats = json!({"seconds": seconds, "target_met": charts_missing_target.map(|m| m == 0),
+                       "charts_missing_target": charts_missing_target, "atlas_seconds": atlas_seconds, "charts": atlas.charts.len(),
                        "lobes": kernels.mixture.len(), "slice_rel_mse": slice_rel_mse,
                        "worst_chart_rel_l2": fits.iter().map(|f| f.rel_l2).fold(0.0, f64::max),
                        "iterations_per_chart": a.iters, "size": format!("{size:?}"), "threads": rayon::current_num_threads()});

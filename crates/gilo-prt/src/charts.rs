@@ -52,8 +52,8 @@ pub struct ChartAtlas {
     pub res: u32,
     /// The charts, by atlas chart id.
     pub charts: Vec<Chart>,
-    /// For each scene vertex, its chart and UV (its first atlas copy); `None` for a vertex in
-    /// no triangle of area.
+    /// For each scene vertex, its chart and UV: the first atlas copy of its position and normal
+    /// (seam copies share it); `None` for a vertex in no triangle of area.
     pub scene_vertices: Vec<Option<(u32, [f64; 2])>>,
     /// Chart id per texel of the N×N atlas (row-major), `None` where uncovered.
     pub texel_charts: Vec<Option<u32>>,
@@ -61,9 +61,14 @@ pub struct ChartAtlas {
     pub mesh: Mesh,
 }
 
+/// A vertex's identity across a mesh and its atlas: the bits of its position and normal.
+fn vertex_key(p: &[f32; 3], n: &[f32; 3]) -> [u32; 6] {
+    [p[0], p[1], p[2], n[0], n[1], n[2]].map(f32::to_bits)
+}
+
 /// The scene vertex each atlas vertex copies (same position and normal bits).
 pub fn atlas_to_scene(scene_mesh: &Mesh, atlas_mesh: &Mesh) -> Result<Vec<usize>> {
-    let key = |p: &[f32; 3], n: &[f32; 3]| [p[0], p[1], p[2], n[0], n[1], n[2]].map(f32::to_bits);
+    let key = vertex_key;
     let mut by_key: HashMap<[u32; 6], usize> = HashMap::new();
     for (v, (p, n)) in scene_mesh.positions.iter().zip(&scene_mesh.normals).enumerate() {
         by_key.entry(key(p, n)).or_insert(v);
@@ -99,13 +104,17 @@ impl ChartAtlas {
         let mut charts: Vec<Chart> = (0..count)
             .map(|_| Chart { vertices: Vec::new(), texels: Vec::new(), rect: [u32::MAX, u32::MAX, 0, 0] })
             .collect();
-        let mut scene_vertices = vec![None; mesh.positions.len()];
+        let mut by_key: HashMap<[u32; 6], (u32, [f64; 2])> = HashMap::new();
         for (a, chart) in vertex_chart.iter().enumerate() {
             let Some(c) = *chart else { continue };
             let uv = [uvs[a][0] as f64, uvs[a][1] as f64];
             charts[c as usize].vertices.push(AtlasVertex { scene: to_scene[a] as u32, uv });
-            scene_vertices[to_scene[a]].get_or_insert((c, uv));
+            by_key.entry(vertex_key(&atlas.mesh.positions[a], &atlas.mesh.normals[a])).or_insert((c, uv));
         }
+        // Every scene vertex reads the first atlas copy of its position and normal: the copies
+        // of a UV seam (which share their value) and the vertex itself alike.
+        let scene_vertices =
+            mesh.positions.iter().zip(&mesh.normals).map(|(p, n)| by_key.get(&vertex_key(p, n)).copied()).collect();
         let texel_charts = raster.chart_mask(&atlas.charts)?;
         for (p, (tri, bary)) in raster.triangle.iter().zip(&raster.barycentric).enumerate() {
             let Some(t) = *tri else { continue };

@@ -3,7 +3,8 @@
 //!
 //! **Relighting.** For an environment mixture `g(s, t)` over the octahedral square
 //! ([`crate::envfit`]), chart c's lightmap is `u_c(x) = ∫∫ K_c(x, s, t) g(s, t) ds dt`, in
-//! closed form ([`gilo_core::ops::apply`], MATH.md §2): one 2D lobe per kept (kernel, input)
+//! closed form ([`gilo_core::ops::apply`], MATH.md §2) against the environment continued past
+//! the square's glued edges ([`glued_environment`]): one 2D lobe per kept (kernel, input)
 //! pair, culled by mass (the bound) or by 3σ (the paper). A vertex reads its own chart's output
 //! lobes at its UV. The lightmap splats every chart in one masked pass (the paper's merging):
 //! each output lobe adds only on its own chart's texels ([`PatchMask`]).
@@ -13,12 +14,15 @@
 //! `scene_hash`, per scene vertex `vertex_chart` (−1: in no chart) and `vertex_uv`, and `stats`.
 
 use crate::charts::ChartAtlas;
+use crate::envfit::octahedral_folding;
 use crate::kernel_fit::{ChartKernels, floats_per_lobe};
+use crate::lightmap::DILATION;
 use gilo_core::cull::{CullPolicy, CullStats};
 use gilo_core::ops::apply;
 use gilo_core::{GiloError, Mixture, Result};
 use gilo_image::{Filter, Image, MaskImage};
 use gilo_raster::render::{Backend, PatchMask, RenderOptions, render_mixture};
+use gilo_scene::uv_raster::dilate;
 use rayon::prelude::*;
 use serde_json::{Value, json};
 use std::path::Path;
@@ -79,12 +83,17 @@ impl TransportKernel {
     /// Applies every chart's kernel to `env` (2D, over the octahedral square): the output lobes
     /// over UV, the chart of each, and the culling statistics summed over the charts.
     pub fn apply(&self, env: &Mixture, policy: &CullPolicy) -> Result<LitCharts> {
-        if env.dim() != 2 {
-            return Err(GiloError::Dimension(format!("the environment mixture is {}-d, not 2-d", env.dim())));
+        if env.dim() != 2 || env.out_dim().is_some() || !matches!(env.channels(), 1 | 3) {
+            return Err(GiloError::Dimension(format!(
+                "the environment must be a 2-d mixture of 1 or 3 channels, not {}-d with {} channels",
+                env.dim(),
+                env.channels()
+            )));
         }
+        let env = glued_environment(env)?;
         let parts = (0..self.kernels.chart_lobes.len())
             .into_par_iter()
-            .map(|c| apply(&self.kernels.chart(c)?, env, policy))
+            .map(|c| apply(&self.kernels.chart(c)?, &env, policy))
             .collect::<Result<Vec<_>>>()?;
         let channels = parts.first().map_or(env.channels(), |(m, _)| m.channels());
         let mut lobes = Mixture::new(2, channels)?;
@@ -123,7 +132,8 @@ impl TransportKernel {
     }
 
     /// The N×N lightmap of `lit` in one masked pass over every chart: point samples at texel
-    /// centres, each lobe on its own chart's texels, `budget` as the rasteriser's error budget.
+    /// centres, each lobe on its own chart's texels, `budget` as the rasteriser's error budget;
+    /// then dilated [`DILATION`] texels past the charts, as [`crate::lightmap`] bakes.
     pub fn splat_lightmap(
         &self,
         atlas: &ChartAtlas,
@@ -148,8 +158,39 @@ impl TransportKernel {
         let ids: Vec<u32> = atlas.texel_charts.iter().map(|c| c.unwrap_or(u32::MAX)).collect();
         options.mask =
             Some(PatchMask { mask: MaskImage { width: n, height: n, ids }, patch_ids: lit.chart_of_lobe.clone() });
-        render_mixture(&lit.lobes, &options)
+        let mut image = render_mixture(&lit.lobes, &options)?;
+        let mut mask = atlas.texel_charts.clone();
+        dilate(&mut image, &mut mask, DILATION)?;
+        Ok(image)
     }
+}
+
+/// Half-width, in a lobe's largest marginal σ, of the band around the square in which its
+/// images are kept by [`glued_environment`].
+pub const IMAGE_BAND_SIGMAS: f64 = 6.0;
+
+/// The environment as the closed-form apply must see it over the whole plane: the folded
+/// extension `L(fold(s, t))` of the radiance on the square, whose edges are glued
+/// ([`octahedral_folding`]). It keeps the lobes centred in the square (a `gilo prt env` file's
+/// fitted lobes; the images it wrote, centred outside, are dropped) and adds each one's images
+/// under every map of the gluing that come within [`IMAGE_BAND_SIGMAS`] of the square. The file
+/// keeps only the images that reach the square, but a kernel lobe near an edge also reads the
+/// environment just past it.
+pub fn glued_environment(env: &Mixture) -> Result<Mixture> {
+    let maps = octahedral_folding().maps;
+    let mut out = Mixture::new(2, env.channels())?;
+    let inside = |p: &[f64]| (0.0..=1.0).contains(&p[0]) && (0.0..=1.0).contains(&p[1]);
+    for l in env.lobes().filter(|l| inside(l.mean)) {
+        out.push(l.weight, l.mean, l.cov)?;
+        let band = IMAGE_BAND_SIGMAS * l.cov[0].max(l.cov[3]).sqrt();
+        for map in &maps {
+            let image = [map.sign * l.mean[0] + map.offset[0], map.sign * l.mean[1] + map.offset[1]];
+            if image.iter().all(|&x| (-band..=1.0 + band).contains(&x)) {
+                out.push(l.weight, &image, l.cov)?;
+            }
+        }
+    }
+    Ok(out)
 }
 
 /// The relit charts: output lobes over UV and the chart of each.
@@ -180,16 +221,24 @@ pub fn write_kernel(path: &Path, k: &TransportKernel) -> Result<()> {
 /// Whether `path` is a mixture file holding a transport kernel (a cheap look at its header;
 /// false for anything else, which the operator reader then names).
 pub fn is_kernel_file(path: &Path) -> bool {
-    std::fs::read(path).ok().is_some_and(|bytes| {
-        safetensors::SafeTensors::read_metadata(&bytes).ok().is_some_and(|(_, header)| {
-            header
-                .metadata()
-                .as_ref()
-                .and_then(|m| m.get("meta"))
-                .and_then(|s| serde_json::from_str::<Value>(s).ok())
-                .is_some_and(|meta| meta["prt_kernel"]["format"] == KERNEL_TAG)
-        })
-    })
+    header_meta(path).is_some_and(|meta| meta["prt_kernel"]["format"] == KERNEL_TAG)
+}
+
+/// The JSON `meta` of a safetensors file's header, reading only the header (a transport may be
+/// a gigabyte).
+fn header_meta(path: &Path) -> Option<Value> {
+    use std::io::Read;
+    let mut file = std::fs::File::open(path).ok()?;
+    let mut length = [0u8; 8];
+    file.read_exact(&mut length).ok()?;
+    let length = u64::from_le_bytes(length);
+    if length > 1 << 30 {
+        return None;
+    }
+    let mut header = vec![0u8; length as usize];
+    file.read_exact(&mut header).ok()?;
+    let header: Value = serde_json::from_slice(&header).ok()?;
+    serde_json::from_str(header["__metadata__"]["meta"].as_str()?).ok()
 }
 
 /// Reads a kernel file; errors name the file.

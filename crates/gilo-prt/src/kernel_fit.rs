@@ -281,7 +281,9 @@ impl ChartKernels {
 pub struct ChartFit {
     /// Lobes.
     pub lobes: usize,
-    /// Relative L2 over all the chart's slices, both kinds ([`Fitter::evaluate`]).
+    /// Relative L2 over all the chart's slices, both kinds, as the fitter left it
+    /// ([`Fitter::evaluate`]; before the lobes are folded into the square, which leaves the
+    /// vertex slices the same function up to the images beyond the first ring).
     pub rel_l2: f64,
     /// Iterations run.
     pub iterations: usize,
@@ -312,11 +314,24 @@ pub fn fit_kernel(
     progress: &(dyn Fn(usize) + Sync),
 ) -> Result<(Outcome, Option<FittedKernel>)> {
     options.check()?;
+    if let Some(v) = atlas.scene_vertices.iter().position(Option::is_none) {
+        return Err(GiloError::InvalidArgument(format!(
+            "scene vertex {v} lies in no chart of the atlas (no triangle of area uses it), so no kernel could relight it"
+        )));
+    }
     let c = transport.channels;
     let budgets = options.budgets(atlas, transport.vertices, c);
-    let key = format!("{options:?} R={} N={} charts={}", transport.res, atlas.res, atlas.charts.len());
+    let key = format!(
+        "{options:?} R={} C={} V={} transport={:016x} N={} charts={}",
+        transport.res,
+        c,
+        transport.vertices,
+        transport_digest(transport),
+        atlas.res,
+        atlas.charts.len()
+    );
     let done: Mutex<Vec<Option<(Mixture, ChartFit)>>> = Mutex::new(match &checkpoint {
-        Some(cp) if cp.resume => read_checkpoint(cp.path, &key, atlas.charts.len())?,
+        Some(cp) if cp.resume => read_checkpoint(cp.path, &key, atlas.charts.len(), c)?,
         _ => vec![None; atlas.charts.len()],
     });
     let already = done.lock().map_err(poisoned)?.iter().filter(|d| d.is_some()).count();
@@ -334,7 +349,12 @@ pub fn fit_kernel(
         let mut m = fitter.mixture()?;
         m.set_out_dim(Some(2))?;
         fold_lobes_into_square(&mut m);
-        let fit = ChartFit { lobes: m.len(), rel_l2: fitter.evaluate()?.rel_l2, iterations: fitter.state().iteration };
+        // The fitter's last evaluation (at its end, or where it met its target).
+        let rel_l2 = match fitter.state().history.iter().rev().find_map(|h| h.rel_l2) {
+            Some(e) => e,
+            None => fitter.evaluate()?.rel_l2,
+        };
+        let fit = ChartFit { lobes: m.len(), rel_l2, iterations: fitter.state().iteration };
         tracing::debug!(chart, vertices = slicer.chart.vertices.len(), ?fit, "chart fitted");
         let mut done = done.lock().map_err(poisoned)?;
         done[chart] = Some((m, fit));
@@ -371,6 +391,19 @@ pub fn fold_lobes_into_square(m: &mut Mixture) {
     }
 }
 
+/// FNV-1a over a transport's values (and its shape), so that a checkpoint of another transport
+/// is refused.
+fn transport_digest(t: &Transport) -> u64 {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    let shape = [t.res as u64, t.channels as u64, t.vertices as u64];
+    for byte in
+        shape.iter().flat_map(|x| x.to_le_bytes()).chain(t.values.iter().flat_map(|v| v.to_bits().to_le_bytes()))
+    {
+        h = (h ^ byte as u64).wrapping_mul(0x0000_0100_0000_01b3);
+    }
+    h
+}
+
 fn poisoned<T>(_: T) -> GiloError {
     GiloError::InvalidArgument("a chart fit panicked".into())
 }
@@ -390,7 +423,7 @@ fn write_checkpoint(path: &Path, key: &str, done: &[Option<(Mixture, ChartFit)>]
     gilo_core::io::write_mixture(path, &m)
 }
 
-fn read_checkpoint(path: &Path, key: &str, charts: usize) -> Result<Vec<Option<(Mixture, ChartFit)>>> {
+fn read_checkpoint(path: &Path, key: &str, charts: usize, channels: usize) -> Result<Vec<Option<(Mixture, ChartFit)>>> {
     let m = gilo_core::io::read_mixture(path)?;
     let bad = |what: String| GiloError::Format(what).in_file(path);
     let meta = m.meta.get("kernel_fit_checkpoint").ok_or_else(|| bad("not a kernel fit checkpoint".into()))?;
@@ -411,7 +444,7 @@ fn read_checkpoint(path: &Path, key: &str, charts: usize) -> Result<Vec<Option<(
     let mut out = vec![None; charts];
     let mut next = 0;
     for (chart, fit) in entries {
-        if chart >= charts || next + fit.lobes > m.len() {
+        if chart >= charts || out[chart].is_some() || next + fit.lobes > m.len() || m.channels() != channels {
             return Err(bad(format!("chart {chart} with {} lobes does not fit the file", fit.lobes)));
         }
         let mut part = Mixture::new_kernel(4, 2, m.channels())?;
@@ -421,6 +454,9 @@ fn read_checkpoint(path: &Path, key: &str, charts: usize) -> Result<Vec<Option<(
         }
         next += fit.lobes;
         out[chart] = Some((part, fit));
+    }
+    if next != m.len() {
+        return Err(bad(format!("the charts hold {next} of the file's {} lobes", m.len())));
     }
     Ok(out)
 }

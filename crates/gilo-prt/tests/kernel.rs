@@ -7,8 +7,8 @@ use gilo_core::synthetic::Rng;
 use gilo_core::{Mixture, ops};
 use gilo_fit::fit::Outcome;
 use gilo_prt::charts::ChartAtlas;
-use gilo_prt::envfit::{octahedral_folding, texel_means};
-use gilo_prt::kernel::{TransportKernel, is_kernel_file, read_kernel, write_kernel};
+use gilo_prt::envfit::{IMAGE_MASS, mass_in_square, octahedral_folding, texel_means};
+use gilo_prt::kernel::{TransportKernel, glued_environment, is_kernel_file, read_kernel, write_kernel};
 use gilo_prt::kernel_fit::{ChartKernels, ChartSlicer, Checkpointing, KernelFitOptions, KernelSize, fit_kernel};
 use gilo_prt::scene::PrtScene;
 use gilo_prt::transport::{Transport, TransportOptions, compute_transport};
@@ -49,20 +49,24 @@ fn fitted() -> &'static TransportKernel {
     })
 }
 
-/// An RGB sky over the octahedral square, as `gilo prt env` writes one: lobes (one at the
-/// zenith of the ground, +y, which is the midpoint of the square's top edge) with their images
-/// under the square's edge gluing, so that the mixture over the plane is the folded sky.
+/// An RGB sky over the octahedral square as `gilo prt env` writes one: lobes centred in the
+/// square (one at the ground's zenith, +y, the midpoint of the square's top edge) and only those
+/// of their images under the edge gluing that bring at least `IMAGE_MASS` of their mass into it.
 fn sky() -> Mixture {
     let mut rng = Rng::new(9);
     let mut m = Mixture::new(2, 3).unwrap();
-    let folding = octahedral_folding();
     for mean in [[0.5, 0.93], [0.3, 0.7], [0.75, 0.6], [0.5, 0.3]] {
         let s = rng.uniform(0.06, 0.12);
         let w: Vec<f64> = (0..3).map(|_| rng.uniform(0.5, 1.5)).collect();
         let cov = [s * s, 0.0, 0.0, s * s];
         m.push(&w, &mean, &cov).unwrap();
-        for map in &folding.maps {
-            m.push(&w, &[map.sign * mean[0] + map.offset[0], map.sign * mean[1] + map.offset[1]], &cov).unwrap();
+        for map in &octahedral_folding().maps {
+            let image = [map.sign * mean[0] + map.offset[0], map.sign * mean[1] + map.offset[1]];
+            let mut one = Mixture::new(2, 1).unwrap();
+            one.push(&[1.0], &image, &cov).unwrap();
+            if mass_in_square(&one).unwrap()[0] >= IMAGE_MASS {
+                m.push(&w, &image, &cov).unwrap();
+            }
         }
     }
     m
@@ -156,7 +160,12 @@ fn relighting_matches_the_closed_form_apply_evaluated_pointwise() {
     let mut checked = 0;
     for (v, chart) in kernel.vertex_charts.iter().enumerate().step_by(3) {
         let (c, uv) = chart.unwrap();
-        let (u, _) = ops::apply(&kernel.kernels.chart(c as usize).unwrap(), &env, &CullPolicy::default()).unwrap();
+        let (u, _) = ops::apply(
+            &kernel.kernels.chart(c as usize).unwrap(),
+            &glued_environment(&env).unwrap(),
+            &CullPolicy::default(),
+        )
+        .unwrap();
         let direct = u.eval(&uv).unwrap();
         for ch in 0..3 {
             let scale = direct[ch].abs().max(1e-3);
@@ -170,10 +179,11 @@ fn relighting_matches_the_closed_form_apply_evaluated_pointwise() {
     let n = atlas.res as usize;
     for (p, chart) in atlas.texel_charts.iter().enumerate().step_by(11) {
         let Some(c) = chart else {
-            assert!(image.data[p * 3..p * 3 + 3].iter().all(|&x| x == 0.0));
+            assert!(image.data[p * 3..p * 3 + 3].iter().all(|x| x.is_finite()));
             continue;
         };
-        let (u, _) = ops::apply(&kernel.kernels.chart(*c as usize).unwrap(), &env, &CullPolicy::default()).unwrap();
+        let glued = glued_environment(&env).unwrap();
+        let (u, _) = ops::apply(&kernel.kernels.chart(*c as usize).unwrap(), &glued, &CullPolicy::default()).unwrap();
         let centre = [((p % n) as f64 + 0.5) / n as f64, ((p / n) as f64 + 0.5) / n as f64];
         let direct = u.eval(&centre).unwrap();
         let peak = u.weights().iter().map(|w| w.abs()).fold(0.0, f64::max);
@@ -282,6 +292,19 @@ fn an_interrupted_fit_resumes_to_the_same_kernel() {
         &|_| {},
     );
     assert!(refused.unwrap_err().to_string().contains("another fit"));
+    // A checkpoint of another transport (one texel changed) is refused too.
+    let mut changed = transport.clone();
+    changed.values[0] += 1.0;
+    let refused = fit_kernel(
+        &changed,
+        atlas,
+        &opts,
+        Backend::Cpu,
+        Some(Checkpointing { path: &path, resume: true }),
+        &stop,
+        &|_| {},
+    );
+    assert!(refused.unwrap_err().to_string().contains("another fit"));
 }
 
 #[test]
@@ -308,4 +331,55 @@ fn lobes_folded_into_the_square_are_the_same_function_on_it() {
             assert!((x - y).abs() <= 2e-3 * x.abs().max(1e-3), "at {uv:?}, {p:?}: {x} vs {y}");
         }
     }
+}
+
+#[test]
+fn the_glued_environment_is_the_written_one_on_the_square_and_continues_past_its_edges() {
+    let written = sky();
+    let glued = glued_environment(&written).unwrap();
+    let inside = |m: &Mixture| {
+        m.means().chunks(2).filter(|p| (0.0..=1.0).contains(&p[0]) && (0.0..=1.0).contains(&p[1])).count()
+    };
+    assert_eq!(inside(&glued), 4, "the fitted lobes once each");
+    assert!(glued.len() > written.len(), "images the file left out are back");
+    let (a, b) = (texel_means(&written, 16).unwrap(), texel_means(&glued, 16).unwrap());
+    let peak = a.iter().flat_map(|t| t.iter().copied()).fold(0.0, f64::max);
+    for (x, y) in a.iter().zip(&b) {
+        for c in 0..3 {
+            assert!((x[c] - y[c]).abs() < 1e-3 * peak, "{x:?} vs {y:?}");
+        }
+    }
+    // Past the top edge the glued sky is the folded continuation: L(1 − s, 2 − t) at (s, t).
+    for p in [[0.4, 1.05], [0.55, 1.1]] {
+        let (outside, folded) = (glued.eval(&p).unwrap(), glued.eval(&[1.0 - p[0], 2.0 - p[1]]).unwrap());
+        for c in 0..3 {
+            assert!(
+                (outside[c] - folded[c]).abs() < 1e-2 * folded[c].abs().max(1e-3),
+                "{p:?}: {outside:?} vs {folded:?}"
+            );
+        }
+    }
+    let mut two = Mixture::new(2, 2).unwrap();
+    two.push(&[1.0, 1.0], &[0.5, 0.5], &[0.01, 0.0, 0.0, 0.01]).unwrap();
+    assert!(fitted().apply(&two, &CullPolicy::default()).is_err(), "a 2-channel environment is refused");
+}
+
+#[test]
+fn seam_copies_of_a_vertex_share_a_chart() {
+    // Two quads in two UV islands: the loader splits the shared edge's vertices by UV.
+    let dir = std::env::temp_dir().join(format!("gilo-prt-seam-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let obj = dir.join("seam.obj");
+    std::fs::write(
+        &obj,
+        "v 0 0 0\nv 1 0 0\nv 1 0 1\nv 0 0 1\nv 2 0 0\nv 2 0 1\nvn 0 1 0\n\
+         vt 0 0\nvt 0.4 0\nvt 0.4 0.4\nvt 0 0.4\nvt 0.6 0.6\nvt 1 0.6\nvt 1 1\nvt 0.6 1\n\
+         f 1/1/1 3/3/1 2/2/1\nf 1/1/1 4/4/1 3/3/1\nf 2/5/1 6/7/1 5/6/1\nf 2/5/1 3/8/1 6/7/1\n",
+    )
+    .unwrap();
+    let options = gilo_prt::scene::SceneOptions { ground: None, albedo: None, allow_non_manifold: false };
+    let scene = PrtScene::read(&obj, options).unwrap();
+    assert!(scene.mesh().positions.len() > 6, "the seam split vertices");
+    let atlas = ChartAtlas::new(&scene, 32).unwrap();
+    assert!(atlas.scene_vertices.iter().all(Option::is_some), "{:?}", atlas.scene_vertices);
 }
