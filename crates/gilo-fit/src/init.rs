@@ -60,7 +60,10 @@ pub fn initial_mixture(slicer: &dyn Slicer, n: usize, tone: Tone, rng: &mut Rng)
     let bounds = slicer.bounds();
     let mut kind_counts = vec![0usize; slicer.kinds()];
     for k in 0..slicer.count() {
-        kind_counts[slicer.kind(k)] += 1;
+        let kind = slicer.kind(k);
+        *kind_counts.get_mut(kind).ok_or_else(|| {
+            GiloError::InvalidArgument(format!("slice {k} is of kind {kind} of {}", slicer.kinds()))
+        })? += 1;
     }
     let mut cdfs: HashMap<usize, (crate::slicer::Slice, Vec<f64>)> = HashMap::new();
     let mut m = Mixture::new(d, c)?;

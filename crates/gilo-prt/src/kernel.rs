@@ -115,7 +115,10 @@ impl TransportKernel {
         let charts = self.kernels.chart_lobes.len();
         let mut per_chart = vec![Vec::new(); charts];
         for (i, &c) in lit.chart_of_lobe.iter().enumerate() {
-            per_chart[c as usize].push(i);
+            per_chart
+                .get_mut(c as usize)
+                .ok_or_else(|| GiloError::Dimension(format!("lobe {i} is of chart {c}; the kernel has {charts}")))?
+                .push(i);
         }
         let samplers = per_chart.par_iter().map(|lobes| PointSampler::new(&lit.lobes, lobes)).collect::<Vec<_>>();
         let c = lit.lobes.channels();
