@@ -41,19 +41,6 @@ pub struct ReportArgs {
     output: PathBuf,
 }
 
-/// Squared error, squared reference and count over vertices and channels.
-fn errors(x: &[[f64; 3]], reference: &[[f64; 3]]) -> (f64, f64) {
-    let (mut se, mut sr) = (0.0, 0.0);
-    for (a, b) in x.iter().zip(reference) {
-        for c in 0..3 {
-            se += (a[c] - b[c]).powi(2);
-            sr += b[c] * b[c];
-        }
-    }
-    let n = (3 * x.len()).max(1) as f64;
-    (se / n, se / sr.max(f64::MIN_POSITIVE))
-}
-
 /// The report (module docs).
 pub fn report(a: ReportArgs) -> Result<(), GiloError> {
     expect_extension(&a.output, "html", "-o")?;
@@ -96,7 +83,7 @@ pub fn report(a: ReportArgs) -> Result<(), GiloError> {
         scene.check_hash(&op.scene_hash).map_err(|e| e.in_file(path))?;
         let (rgb, env_seconds, relight_seconds) =
             timed_relight(&op, || gilo_prt::operator::prepare_env(&op, &image, a.env.env_rotate))?;
-        let (mse, rel_mse) = errors(&rgb, &reference);
+        let (mse, rel_mse) = gilo_prt::operator::vertex_errors(&rgb, &reference);
         let method = op.method().to_string();
         renders.push((method.clone(), draw(&as_f32(&rgb), &format!("method{k}.png"))?));
         // Error image: |error| / (10% of the reference's peak), colour-mapped (viridis, linearised

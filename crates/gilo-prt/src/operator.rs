@@ -354,6 +354,20 @@ pub fn relight(op: &Operator, env: &PreparedEnv) -> Result<Vec<[f64; 3]>> {
     Ok(out)
 }
 
+/// The errors of per-vertex RGB radiance `x` against `reference`, over vertices and channels:
+/// `(MSE, relative MSE = Σ(x − r)² / Σr²)`.
+pub fn vertex_errors(x: &[[f64; 3]], reference: &[[f64; 3]]) -> (f64, f64) {
+    let (mut se, mut sr) = (0.0, 0.0);
+    for (a, b) in x.iter().zip(reference) {
+        for c in 0..3 {
+            se += (a[c] - b[c]).powi(2);
+            sr += b[c] * b[c];
+        }
+    }
+    let n = (3 * x.len()).max(1) as f64;
+    (se / n, se / sr.max(f64::MIN_POSITIVE))
+}
+
 /// Writes a projected operator (not `exact`: that is the transport file) atomically.
 pub fn write_operator(op: &Operator, path: &Path) -> Result<()> {
     let (v, c) = (op.vertices, op.channels);

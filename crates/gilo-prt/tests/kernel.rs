@@ -72,11 +72,9 @@ fn sky() -> Mixture {
     m
 }
 
-/// Relative MSE of `x` against `reference` over vertices and channels.
+/// Relative MSE over vertices and channels.
 fn rel_mse(x: &[[f64; 3]], reference: &[[f64; 3]]) -> f64 {
-    let se: f64 = x.iter().zip(reference).flat_map(|(a, b)| (0..3).map(move |c| (a[c] - b[c]).powi(2))).sum();
-    let sr: f64 = reference.iter().flat_map(|b| b.iter().map(|v| v * v)).sum();
-    se / sr
+    gilo_prt::operator::vertex_errors(x, reference).1
 }
 
 #[test]

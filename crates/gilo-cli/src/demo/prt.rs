@@ -34,8 +34,7 @@ const ITERATIONS: usize = 1200;
 
 /// Relative MSE over vertices and channels.
 fn rel_mse(x: &[[f64; 3]], reference: &[[f64; 3]]) -> f64 {
-    let se: f64 = x.iter().zip(reference).flat_map(|(a, b)| (0..3).map(move |c| (a[c] - b[c]).powi(2))).sum();
-    se / reference.iter().flat_map(|b| b.iter().map(|v| v * v)).sum::<f64>().max(f64::MIN_POSITIVE)
+    gilo_prt::operator::vertex_errors(x, reference).1
 }
 
 /// The grey level (mean of RGB) of an RGB image.
