@@ -10,7 +10,7 @@ use gilo_image::Filter;
 use gilo_poisson::boundary::{SpanValues, read_boundary};
 use gilo_poisson::harmonic::{self, CHECK_INSET, CHECK_SAMPLES, Harmonic};
 use gilo_poisson::kernel::{DISK_RECIPE, finish_kernel, fit_config, kernel_domain, kernel_slicer};
-use gilo_poisson::reference::{ReferenceSpec, harmonic_measure_part};
+use gilo_poisson::reference::{ReferenceSpec, default_z_bins, harmonic_measure_part};
 use gilo_poisson::solve::{DEFAULT_BUDGET, SolveSettings, Solver};
 use gilo_poisson::target::{UnseenTarget, fit_to_unseen_target, slice_target, unseen_rel_l2};
 use gilo_poisson::wos::WosOptions;
@@ -74,9 +74,12 @@ pub struct ReferenceArgs {
     /// some 5 minutes on 2 cores): fewer bins or walks leave narrow boundary values worse.
     #[arg(long, default_value_t = DISK_RECIPE.res)]
     res: u32,
-    /// z bins (a power of two suits the Haar baseline).
-    #[arg(long, default_value_t = DISK_RECIPE.z_bins)]
-    z_bins: usize,
+    /// z bins (a power of two suits the Haar baseline). Default: the smallest power of two, at
+    /// least 128, whose bins span at most the domain's mean half-thickness A/L of boundary arc
+    /// (B ≥ L²/A), and at most one bin per pixel of arc: 128 for the disk, occluder and
+    /// open-curve, 256 for the star's thin arms (see `gilo_poisson::reference::default_z_bins`).
+    #[arg(long)]
+    z_bins: Option<usize>,
     /// Walks per pixel.
     #[arg(long, default_value_t = DISK_RECIPE.walks)]
     walks: u32,
@@ -280,7 +283,11 @@ fn write_with_preview(image: &gilo_image::Image, output: &Path) -> Result<(), Gi
 fn reference(a: ReferenceArgs) -> Result<(), GiloError> {
     let domain = Domain::load(&a.domain)?;
     let options = WosOptions::for_domain(&domain).with_footprint(a.footprint);
-    let spec = ReferenceSpec { width: a.res, height: a.res, z_bins: a.z_bins, walks: a.walks, seed: a.seed, options };
+    let z_bins = match a.z_bins {
+        Some(b) => b,
+        None => default_z_bins(&domain, a.res, a.res)?,
+    };
+    let spec = ReferenceSpec { width: a.res, height: a.res, z_bins, walks: a.walks, seed: a.seed, options };
     let start = std::time::Instant::now();
     let part = harmonic_measure_part(&domain, &spec, a.shard.unwrap_or(Shard::WHOLE))?;
     let seconds = start.elapsed().as_secs_f64();

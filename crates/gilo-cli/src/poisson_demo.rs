@@ -46,6 +46,14 @@ pub struct PoissonDemoArgs {
     /// Image sizes of the solve-time table.
     #[arg(long, value_delimiter = ',', default_value = "256,1024")]
     timing_sizes: Vec<u32>,
+    /// The steps to run, comma-separated, of accuracy, spikes, harmonic, culling, timings and
+    /// baselines (default: all).
+    #[arg(long, value_delimiter = ',', value_parser = parse_step)]
+    steps: Vec<Step>,
+}
+
+fn parse_step(key: &str) -> Result<Step, String> {
+    Step::from_key(key).ok_or_else(|| format!("no step {key:?}; the steps are {}", Step::ALL.map(Step::key).join(", ")))
 }
 
 /// The shipped kernel of a demo domain (`bytes`), or a refitted one written into `out`.
@@ -73,6 +81,7 @@ pub fn run(a: PoissonDemoArgs) -> Result<(), GiloError> {
         size: a.size,
         reference_walks: a.reference_walks,
         timing_sizes: a.timing_sizes.clone(),
+        steps: if a.steps.is_empty() { Step::ALL.to_vec() } else { a.steps.clone() },
         ..DemoConfig::default()
     };
     let mut page = HtmlPage::new("gilo poisson demo");

@@ -331,6 +331,24 @@ impl Domain {
         }
     }
 
+    /// Area of the interior: each closed curve's shoelace area `½|Σ x_k y_{k+1} − x_{k+1} y_k|`,
+    /// counted with the sign `(−1)^depth`, its depth the number of other closed curves around it
+    /// (curves do not cross, so this is the even–odd interior of [`Domain::contains`]).
+    pub fn area(&self) -> f64 {
+        let closed: Vec<&Curve> = self.curves.iter().filter(|c| c.closed).collect();
+        closed
+            .iter()
+            .enumerate()
+            .map(|(i, c)| {
+                let depth =
+                    closed.iter().enumerate().filter(|&(j, o)| j != i && polygon_contains(o, c.points[0])).count();
+                let twice: f64 =
+                    c.points.iter().zip(c.points.iter().cycle().skip(1)).map(|(a, b)| a[0] * b[1] - b[0] * a[1]).sum();
+                if depth % 2 == 0 { 0.5 * twice.abs() } else { -0.5 * twice.abs() }
+            })
+            .sum()
+    }
+
     /// Even–odd interior test: `p` is inside when an odd number of closed-curve crossings of
     /// its horizontal line lie at `x > p_x`.
     pub fn contains(&self, p: [f64; 2]) -> bool {
@@ -400,4 +418,16 @@ fn normalise(mut curves: Vec<Curve>) -> std::result::Result<Vec<Curve>, String> 
         return Err("a domain needs at least one closed curve (its interior is that of the closed curves)".into());
     }
     Ok(curves)
+}
+
+/// Whether `p` is inside the closed polygon `curve` (even–odd crossings of the ray towards +x).
+fn polygon_contains(curve: &Curve, p: [f64; 2]) -> bool {
+    let pts = &curve.points;
+    let mut inside = false;
+    for (a, b) in pts.iter().zip(pts.iter().cycle().skip(1)) {
+        if (a[1] > p[1]) != (b[1] > p[1]) && p[0] < a[0] + (p[1] - a[1]) / (b[1] - a[1]) * (b[0] - a[0]) {
+            inside = !inside;
+        }
+    }
+    inside
 }

@@ -72,12 +72,16 @@ pub const DISK_RECIPE: KernelRecipe = KernelRecipe {
 };
 
 /// The recipe of the star kernel shipped with `gilo poisson demo`: 1200 lobes fitted to the pixel
-/// averages on a 64² grid of 128 z bins × 16000 walks per pixel (against the slices, relative L2
-/// 0.067 with pixel averages and 0.12 with point values; a 128² grid or 2400 lobes did not help).
-pub const STAR_RECIPE: KernelRecipe = KernelRecipe { res: 64, walks: 16000, ..DISK_RECIPE };
+/// averages on a 64² grid of 256 z bins × 16000 walks per pixel, the bins of
+/// [`default_z_bins`](crate::reference::default_z_bins) for its thin arms. With 128 bins the
+/// same fit read 2.9–3.1% on Re (x+iy)³, nearly all of it within 0.05 of the boundary, and
+/// neither 2400 lobes, an L2 objective, a densify schedule that stops halfway nor one without
+/// merging helped; with 256 bins it reads 1.6%.
+pub const STAR_RECIPE: KernelRecipe = KernelRecipe { res: 64, z_bins: 256, walks: 16000, ..DISK_RECIPE };
 
 /// The recipe of the `occluder` and `open-curve` kernels shipped with `gilo poisson demo`: the
-/// CLI defaults (`gilo poisson reference --res 64`, then `gilo poisson fit --gaussians 1200`).
+/// CLI defaults (`gilo poisson reference --res 64`, 128 bins for both, then
+/// `gilo poisson fit --gaussians 1200`).
 pub const COMPLEX_RECIPE: KernelRecipe = KernelRecipe { res: 64, ..DISK_RECIPE };
 
 /// Makes a kernel by `recipe`: the WoS reference, then [`fit_kernel`] with [`fit_config`].

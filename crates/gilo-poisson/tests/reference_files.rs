@@ -1,5 +1,5 @@
-//! Reference files: the round trip, the shipped file of the older format, and sharded runs whose
-//! merged parts are bit-identical to one run.
+//! Reference files: the round trip, the shipped file of the older format, sharded runs whose
+//! merged parts are bit-identical to one run, and the default z bins.
 
 use gilo_core::io::{ReferenceSet, Shard, merge_references};
 use gilo_image::Filter;
@@ -112,4 +112,31 @@ fn merged_shards_are_bit_identical_to_one_run() {
     parts[1].1 = harmonic_measure_part(&star, &ReferenceSpec { seed: 6, ..spec }, Shard::new(1, 3).unwrap()).unwrap();
     let msg = merge_references(parts).unwrap_err().to_string();
     assert!(msg.contains("part1") && msg.contains("seed"), "{msg}");
+}
+
+#[test]
+fn default_z_bins_follow_the_domains_thickness() {
+    let bins = |name: &str, res: u32| reference::default_z_bins(&Domain::builtin(name).unwrap(), res, res).unwrap();
+    // L²/A: the disk 4π, the occluder and open curve about 28: the floor of 128 bins.
+    for name in ["disk", "square", "occluder", "open-curve"] {
+        assert_eq!(bins(name, 96), 128, "{name}");
+    }
+    // The star's thin arms: L ≈ 11.5, A ≈ 0.77, L²/A ≈ 171 → 256 (also at 128² and 512²).
+    assert_eq!(bins("star", 64), 256);
+    assert_eq!(bins("star", 512), 256);
+    // At most one bin per pixel of arc: 11.5 / (1.9/16) ≈ 97 → 128, the floor, at 16².
+    assert_eq!(bins("star", 16), 128);
+    // A thin annulus (radii 1 and 0.98): L²/A = (2π·1.98)² / (π·0.0396) ≈ 1244 → 2048, capped at
+    // one bin per pixel of arc, 12.4 / (2/96) ≈ 597 → 1024; its area is the ring's.
+    let ring = |r: f64, n: usize| gilo_poisson::Curve {
+        points: (0..n)
+            .map(|k| std::f64::consts::TAU * k as f64 / n as f64)
+            .map(|t| [r * t.cos(), r * t.sin()])
+            .collect(),
+        closed: true,
+    };
+    let annulus = Domain::new(vec![ring(1.0, 512), ring(0.98, 512)]).unwrap();
+    let exact = std::f64::consts::PI * (1.0 - 0.98f64 * 0.98);
+    assert!((annulus.area() - exact).abs() < 1e-3 * exact, "annulus area {} against {exact}", annulus.area());
+    assert_eq!(reference::default_z_bins(&annulus, 96, 96).unwrap(), 1024);
 }

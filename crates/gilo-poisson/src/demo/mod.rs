@@ -57,6 +57,11 @@ impl Step {
     pub const ALL: [Step; 6] =
         [Step::Accuracy, Step::Spikes, Step::Harmonic, Step::Culling, Step::Timings, Step::Baselines];
 
+    /// The step whose [`key`](Self::key) is `key`.
+    pub fn from_key(key: &str) -> Option<Step> {
+        Step::ALL.into_iter().find(|s| s.key() == key)
+    }
+
     /// The step's key in the JSON report.
     pub fn key(self) -> &'static str {
         match self {
