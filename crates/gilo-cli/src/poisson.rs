@@ -70,7 +70,7 @@ pub struct ReferenceArgs {
     #[arg(long)]
     domain: String,
     /// Pixels per side of the reference grid over the domain's bounding box. The defaults of
-    /// --res, --z-bins and --walks are the recipe of the shipped disk kernel (about 110M walks,
+    /// --res, --z-bins (128 for the disk) and --walks are the recipe of the shipped disk kernel (about 110M walks,
     /// some 5 minutes on 2 cores): fewer bins or walks leave narrow boundary values worse.
     #[arg(long, default_value_t = DISK_RECIPE.res)]
     res: u32,
@@ -299,7 +299,7 @@ fn reference(a: ReferenceArgs) -> Result<(), GiloError> {
     println!(
         "{}",
         json!({"walks_per_second": counts.walks as f64 / seconds.max(1e-12), "steps_per_walk": counts.steps_per_walk(),
-               "seconds": seconds, "capped": counts.capped, "shard": a.shard.map(|s| s.to_string())})
+               "seconds": seconds, "capped": counts.capped, "z_bins": z_bins, "shard": a.shard.map(|s| s.to_string())})
     );
     Ok(())
 }

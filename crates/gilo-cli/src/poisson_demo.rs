@@ -47,7 +47,7 @@ pub struct PoissonDemoArgs {
     #[arg(long, value_delimiter = ',', default_value = "256,1024")]
     timing_sizes: Vec<u32>,
     /// The steps to run, comma-separated, of accuracy, spikes, harmonic, culling, timings and
-    /// baselines (default: all).
+    /// baselines (default: all; they run once each, in that order).
     #[arg(long, value_delimiter = ',', value_parser = parse_step)]
     steps: Vec<Step>,
 }
@@ -81,7 +81,11 @@ pub fn run(a: PoissonDemoArgs) -> Result<(), GiloError> {
         size: a.size,
         reference_walks: a.reference_walks,
         timing_sizes: a.timing_sizes.clone(),
-        steps: if a.steps.is_empty() { Step::ALL.to_vec() } else { a.steps.clone() },
+        steps: if a.steps.is_empty() {
+            Step::ALL.to_vec()
+        } else {
+            Step::ALL.into_iter().filter(|s| a.steps.contains(s)).collect()
+        },
         ..DemoConfig::default()
     };
     let mut page = HtmlPage::new("gilo poisson demo");

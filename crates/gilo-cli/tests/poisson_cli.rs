@@ -31,6 +31,10 @@ fn every_poisson_subcommand_runs_end_to_end() {
     let (reference, kernel, grown) = (path(&d, "ref.safetensors"), path(&d, "k.json"), path(&d, "grown.safetensors"));
     let r = run("poisson reference --domain disk --res 20 --z-bins 16 --walks 300 -o", &[&reference]);
     assert!(r["walks_per_second"].as_f64().unwrap() > 0.0);
+    assert_eq!(r["z_bins"], 16);
+    // Without --z-bins the star's thin arms take 256 bins (gilo_poisson::reference::default_z_bins).
+    let star = run("poisson reference --domain star --res 24 --walks 2 -o", &[&path(&d, "star.ref.safetensors")]);
+    assert_eq!(star["z_bins"], 256);
     let f = run("poisson fit --domain disk --gaussians 40 --iters 60 --reference", &[&reference, "-o", &kernel]);
     assert_eq!(f["lobes"], 40);
     let noise = f["reference_noise_rel_l2"].as_f64().unwrap();
@@ -116,6 +120,10 @@ fn bad_poisson_input_names_the_file_and_exits_2() {
             "no-such-shape".into(),
         ),
         (
+            ["poisson", "demo", "--out", &path(&d, "demo"), "--steps", "harmonic,nope"].map(String::from).to_vec(),
+            "no step \"nope\"; the steps are accuracy, spikes".into(),
+        ),
+        (
             ["poisson", "fit", "--domain", "disk", "--reference", &missing, "--gaussians", "4", "-o", &out]
                 .map(String::from)
                 .to_vec(),
@@ -163,7 +171,7 @@ fn bad_poisson_input_names_the_file_and_exits_2() {
         assert!(err.contains(&needle), "{args:?}: {err}");
         assert!(!err.contains("panicked"), "{err}");
     }
-    assert!(!Path::new(&out).exists());
+    assert!(!Path::new(&out).exists() && !Path::new(&path(&d, "demo")).exists());
 }
 
 /// The shipped demo kernel against the closed form, on boundary values it was not fitted to: the

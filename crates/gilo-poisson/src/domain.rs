@@ -331,20 +331,20 @@ impl Domain {
         }
     }
 
-    /// Area of the interior: each closed curve's shoelace area `½|Σ x_k y_{k+1} − x_{k+1} y_k|`,
-    /// counted with the sign `(−1)^depth`, its depth the number of other closed curves around it
-    /// (curves do not cross, so this is the even–odd interior of [`Domain::contains`]).
+    /// Area of the interior of [`Domain::contains`] (even–odd, so holes subtract and crossing
+    /// curves count as the crossing rule does): `Σ_r Δy · Σ (x_{2i+1} − x_{2i})` over 4096 rows at
+    /// `y_r`, the sorted closed-curve crossings of each row paired into inside intervals (the
+    /// midpoint rule in y, exact in x).
     pub fn area(&self) -> f64 {
-        let closed: Vec<&Curve> = self.curves.iter().filter(|c| c.closed).collect();
-        closed
-            .iter()
-            .enumerate()
-            .map(|(i, c)| {
-                let depth =
-                    closed.iter().enumerate().filter(|&(j, o)| j != i && polygon_contains(o, c.points[0])).count();
-                let twice: f64 =
-                    c.points.iter().zip(c.points.iter().cycle().skip(1)).map(|(a, b)| a[0] * b[1] - b[0] * a[1]).sum();
-                if depth % 2 == 0 { 0.5 * twice.abs() } else { -0.5 * twice.abs() }
+        const ROWS: usize = 4096;
+        let [_, y0, _, y1] = self.bbox;
+        let dy = (y1 - y0) / ROWS as f64;
+        let mut xs = Vec::new();
+        (0..ROWS)
+            .map(|r| {
+                self.crossings(y0 + (r as f64 + 0.5) * dy, &mut xs);
+                xs.sort_by(f64::total_cmp);
+                xs.chunks_exact(2).map(|p| p[1] - p[0]).sum::<f64>() * dy
             })
             .sum()
     }
@@ -418,16 +418,4 @@ fn normalise(mut curves: Vec<Curve>) -> std::result::Result<Vec<Curve>, String> 
         return Err("a domain needs at least one closed curve (its interior is that of the closed curves)".into());
     }
     Ok(curves)
-}
-
-/// Whether `p` is inside the closed polygon `curve` (even–odd crossings of the ray towards +x).
-fn polygon_contains(curve: &Curve, p: [f64; 2]) -> bool {
-    let pts = &curve.points;
-    let mut inside = false;
-    for (a, b) in pts.iter().zip(pts.iter().cycle().skip(1)) {
-        if (a[1] > p[1]) != (b[1] > p[1]) && p[0] < a[0] + (p[1] - a[1]) / (b[1] - a[1]) * (b[0] - a[0]) {
-            inside = !inside;
-        }
-    }
-    inside
 }

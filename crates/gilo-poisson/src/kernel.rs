@@ -74,9 +74,11 @@ pub const DISK_RECIPE: KernelRecipe = KernelRecipe {
 /// The recipe of the star kernel shipped with `gilo poisson demo`: 1200 lobes fitted to the pixel
 /// averages on a 64² grid of 256 z bins × 16000 walks per pixel, the bins of
 /// [`default_z_bins`](crate::reference::default_z_bins) for its thin arms. With 128 bins the
-/// same fit read 2.9–3.1% on Re (x+iy)³, nearly all of it within 0.05 of the boundary, and
-/// neither 2400 lobes, an L2 objective, a densify schedule that stops halfway nor one without
-/// merging helped; with 256 bins it reads 1.6%.
+/// same fit read 2.9% on Re (x+iy)³ over the interior, nearly all of it within 0.05 of the
+/// boundary, and neither 2400 lobes, an L2 objective, a densify schedule that stops halfway nor
+/// one without merging helped; with 256 bins it reads 1.6%. The trade: beyond 0.05 of the
+/// boundary x² − y² reads 7.2% against 2.7%, in the body where the arms meet and the function is
+/// small.
 pub const STAR_RECIPE: KernelRecipe = KernelRecipe { res: 64, z_bins: 256, walks: 16000, ..DISK_RECIPE };
 
 /// The recipe of the `occluder` and `open-curve` kernels shipped with `gilo poisson demo`: the

@@ -137,6 +137,27 @@ fn default_z_bins_follow_the_domains_thickness() {
     };
     let annulus = Domain::new(vec![ring(1.0, 512), ring(0.98, 512)]).unwrap();
     let exact = std::f64::consts::PI * (1.0 - 0.98f64 * 0.98);
-    assert!((annulus.area() - exact).abs() < 1e-3 * exact, "annulus area {} against {exact}", annulus.area());
+    assert!((annulus.area() - exact).abs() < 2e-3 * exact, "annulus area {} against {exact}", annulus.area());
     assert_eq!(reference::default_z_bins(&annulus, 96, 96).unwrap(), 1024);
+    // ... and at most 2^28 values: 1024² pixels leave 256 bins.
+    assert_eq!(reference::default_z_bins(&annulus, 1024, 1024).unwrap(), 256);
+    // Crossing curves count by the even–odd rule: two unit squares overlapping in a quarter leave
+    // 2 · (1 − ¼) = 1.5 (the shoelace areas would say 2 or 0).
+    let square = |x: f64, y: f64| gilo_poisson::Curve {
+        points: vec![[x, y], [x + 1.0, y], [x + 1.0, y + 1.0], [x, y + 1.0]],
+        closed: true,
+    };
+    let overlap = Domain::new(vec![square(0.0, 0.0), square(0.5, 0.5)]).unwrap();
+    assert!((overlap.area() - 1.5).abs() < 1e-9, "{}", overlap.area());
+}
+
+#[test]
+fn shipped_recipes_use_the_default_bins() {
+    use gilo_poisson::kernel::{COMPLEX_RECIPE, DISK_RECIPE, STAR_RECIPE};
+    for (name, recipe) in
+        [("disk", DISK_RECIPE), ("star", STAR_RECIPE), ("occluder", COMPLEX_RECIPE), ("open-curve", COMPLEX_RECIPE)]
+    {
+        let domain = Domain::builtin(name).unwrap();
+        assert_eq!(reference::default_z_bins(&domain, recipe.res, recipe.res).unwrap(), recipe.z_bins, "{name}");
+    }
 }

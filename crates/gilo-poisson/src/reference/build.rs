@@ -31,28 +31,41 @@ pub struct ReferenceSpec {
 /// The z bins a reference of `width × height` pixels over `domain`'s bbox takes by default: the
 /// smallest power of two, at least 128, whose bins span at most the domain's mean half-thickness
 /// `A/L` of boundary arc (`L/B ≤ A/L`, so `B ≥ L²/A`; `A` the interior's area, `L` the boundary
-/// length), and no more than one bin per pixel of arc (`B ≤ L/h`, `h` the larger pixel side,
-/// rounded up to a power of two), past which bins only add noise.
+/// length, both faces of a slit counted), with two caps above the floor: one bin per pixel of
+/// arc (`B ≤ L/h`, `h` the larger pixel side, rounded up to a power of two), past which bins
+/// only add noise, and [`MAX_DEFAULT_FLOATS`] values in the whole reference.
 ///
 /// Near the boundary the harmonic measure of a pixel at distance `d` spans about `d` of arc, so
 /// bins blur the kernel over a rim band of about a bin's arc, `L/B` wide and `L²/B` in area. On a
 /// thin domain that band is most of it. The star (eight thin arms) has `L²/A = 171`; with 128
-/// bins its kernel read 3.0% on Re (x+iy)³ at 128² (1200 lobes, exact harmonic solutions),
-/// nearly all of it within 0.05 of the boundary, and with 256 bins 1.6% (512: 1.9%, their counts
-/// noisier). The disk (`L²/A = 4π`), occluder (28) and open-curve (28) keep 128: with 256 the
-/// occluder read 1.7% against 1.3%, the disk 0.41–1.5% against 0.35–1.3% on its closed-form
-/// cases, and the open curve 1.7% against 1.8% but worse on its WoS cases (3.9% against 3.5% on
-/// a narrow spike).
+/// bins its shipped kernel read 2.9% on Re (x+iy)³ at 128² (1200 lobes, exact harmonic
+/// solutions), nearly all of it within 0.05 of the boundary, and with 256 bins 1.6% (512: 1.9%,
+/// their counts noisier). The disk (`L²/A = 4π`), occluder (28) and open-curve (28) keep 128:
+/// with 256 the occluder read 1.7% against 1.3%, the disk 0.41–1.5% against 0.35–1.3% on its
+/// closed-form cases, and the open curve 1.7% against 1.8% but worse on its WoS cases (3.9%
+/// against 3.5% on a narrow spike).
 pub fn default_z_bins(domain: &Domain, width: u32, height: u32) -> Result<usize> {
     let [hx, hy] = domain.grid(width, height)?.pixel_size();
     let length = domain.total_length();
     let pow2 = |x: f64| (x.ceil().clamp(1.0, 1e9) as usize).next_power_of_two();
-    let per_pixel = pow2(length / hx.max(hy)).max(MIN_Z_BINS);
-    Ok(pow2(length * length / domain.area().max(f64::MIN_POSITIVE)).clamp(MIN_Z_BINS, per_pixel))
+    let memory = MAX_DEFAULT_FLOATS / (width as usize * height as usize).max(1);
+    let cap = pow2(length / hx.max(hy)).min(prev_pow2(memory)).max(MIN_Z_BINS);
+    let area = domain.area();
+    let wanted = if area > 0.0 { pow2(length * length / area) } else { MIN_Z_BINS };
+    Ok(wanted.clamp(MIN_Z_BINS, cap))
 }
 
 /// The fewest z bins [`default_z_bins`] gives.
 const MIN_Z_BINS: usize = 128;
+
+/// The most values (`W·H·B`, 1 GiB of f32) a reference of [`default_z_bins`] holds, unless the
+/// 128-bin floor alone needs more.
+pub const MAX_DEFAULT_FLOATS: usize = 1 << 28;
+
+/// The largest power of two `≤ n` (1 for `n = 0`).
+fn prev_pow2(n: usize) -> usize {
+    if n == 0 { 1 } else { 1 << (usize::BITS - 1 - n.leading_zeros()) }
+}
 
 /// [`harmonic_measure_with`] with [`WosOptions::for_domain`].
 pub fn harmonic_measure(
