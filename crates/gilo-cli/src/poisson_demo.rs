@@ -33,8 +33,8 @@ pub struct PoissonDemoArgs {
     #[arg(long, default_value = "gilo-poisson-demo")]
     out: PathBuf,
     /// Recompute the WoS references and refit every kernel instead of using the shipped ones
-    /// (the shipped ones were made this way: about 20 minutes for the disk and 3–5 for each other
-    /// domain here).
+    /// (the shipped ones were made this way: about 20 minutes for the disk, 15 for the star and
+    /// 3–5 for each other domain here).
     #[arg(long)]
     refit: bool,
     /// Resolution of the accuracy images.
@@ -50,6 +50,16 @@ pub struct PoissonDemoArgs {
     /// baselines (default: all; they run once each, in that order).
     #[arg(long, value_delimiter = ',', value_parser = parse_step)]
     steps: Vec<Step>,
+    /// The domains to run, comma-separated, of disk, star, occluder and open-curve (default: all).
+    #[arg(long, value_delimiter = ',', value_parser = parse_domain)]
+    domains: Vec<String>,
+}
+
+fn parse_domain(name: &str) -> Result<String, String> {
+    match DOMAINS.iter().find(|(n, _, _)| *n == name) {
+        Some((n, _, _)) => Ok(n.to_string()),
+        None => Err(format!("no demo domain {name:?}; the domains are {}", DOMAINS.map(|(n, _, _)| n).join(", "))),
+    }
 }
 
 fn parse_step(key: &str) -> Result<Step, String> {
@@ -99,8 +109,12 @@ pub fn run(a: PoissonDemoArgs) -> Result<(), GiloError> {
         }
     ));
     let mut report = serde_json::Map::new();
-    let bar = ProgressBar::new((DOMAINS.len() * config.steps.len()) as u64);
-    for (name, bytes, recipe) in DOMAINS {
+    let domains: Vec<_> = DOMAINS
+        .into_iter()
+        .filter(|(name, _, _)| a.domains.is_empty() || a.domains.iter().any(|d| d == name))
+        .collect();
+    let bar = ProgressBar::new((domains.len() * config.steps.len()) as u64);
+    for (name, bytes, recipe) in domains {
         bar.set_message(format!("{name}: kernel"));
         let kernel = kernel(name, bytes, a.refit.then_some(&recipe), &a.out)?;
         let run = DomainRun::new(name, kernel, &config, &a.out)?;

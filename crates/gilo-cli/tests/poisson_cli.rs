@@ -124,6 +124,10 @@ fn bad_poisson_input_names_the_file_and_exits_2() {
             "no step \"nope\"; the steps are accuracy, spikes".into(),
         ),
         (
+            ["poisson", "demo", "--out", &path(&d, "demo"), "--domains", "star,moon"].map(String::from).to_vec(),
+            "no demo domain \"moon\"; the domains are disk, star".into(),
+        ),
+        (
             ["poisson", "fit", "--domain", "disk", "--reference", &missing, "--gaussians", "4", "-o", &out]
                 .map(String::from)
                 .to_vec(),
@@ -203,16 +207,17 @@ fn shipped_disk_kernel_meets_the_two_percent_target() {
 /// solve (`u = K[g] / K[1]`, the default), each a little above what was measured, and for the
 /// kernel's own unit response `K[1]` (unnormalised, f ≡ 1), which guards the fit itself.
 /// Normalised, measured: disk 0.3–1.1% over the interior, occluder 0.4–1.3%, open-curve
-/// 0.4–1.8% (its kernel fitted with two-faced slits) and star 0.3–1.6% (its kernel fitted to
-/// 256 z bins; with 128 it read 0.4–2.9%), all within the 2%. Beyond the inset the star
-/// reads 0.4–7.2%: its x² − y² is small in the body, where the arms meet, and is guarded at 8%.
-/// Unnormalised the same kernels read 1.7–2.8%, 5.8% (star), 2.4–3.6% and 2.9–3.3%.
+/// 0.4–1.8% (its kernel fitted with two-faced slits) and star 0.4–1.3% (its kernel fitted to
+/// 256 z bins at 128²; the 128-bin one at 64² read 0.4–2.9%), all within the 2%. Beyond
+/// the inset the star reads 0.6–7.9%: its x² − y² is small in the body, where the arms meet,
+/// and is guarded at 8.5%. Unnormalised the same kernels read 1.7–2.8%, 4.6% (star), 2.4–3.6%
+/// and 2.9–3.3%.
 #[test]
 fn shipped_kernels_against_exact_harmonic_solutions() {
     // (domain, normalised inset bound, normalised interior bound, unit-response inset, interior)
     let cases = [
         ("disk", 0.02, 0.02, 0.02, 0.04),
-        ("star", 0.08, 0.02, 0.05, 0.07),
+        ("star", 0.085, 0.02, 0.035, 0.06),
         ("occluder", 0.02, 0.02, 0.025, 0.045),
         ("open-curve", 0.02, 0.02, 0.025, 0.04),
     ];

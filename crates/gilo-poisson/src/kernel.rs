@@ -71,15 +71,20 @@ pub const DISK_RECIPE: KernelRecipe = KernelRecipe {
     seed: 1,
 };
 
-/// The recipe of the star kernel shipped with `gilo poisson demo`: 1200 lobes fitted to the pixel
-/// averages on a 64² grid of 256 z bins × 16000 walks per pixel, the bins of
-/// [`default_z_bins`](crate::reference::default_z_bins) for its thin arms. With 128 bins the
-/// same fit read 2.9% on Re (x+iy)³ over the interior, nearly all of it within 0.05 of the
-/// boundary, and neither 2400 lobes, an L2 objective, a densify schedule that stops halfway nor
-/// one without merging helped; with 256 bins it reads 1.6%. The trade: beyond 0.05 of the
-/// boundary x² − y² reads 7.2% against 2.7%, in the body where the arms meet and the function is
-/// small.
-pub const STAR_RECIPE: KernelRecipe = KernelRecipe { res: 64, z_bins: 256, walks: 16000, ..DISK_RECIPE };
+/// The recipe of the star kernel shipped with `gilo poisson demo`: 3000 lobes fitted to the pixel
+/// averages on a 128² grid of 256 z bins × 16000 walks per pixel, the bins of
+/// [`default_z_bins`](crate::reference::default_z_bins) for its thin arms (12 minutes of fit on
+/// one loaded core).
+///
+/// The z bins were the first limit: with 128 bins (at 64², 1200 lobes) the kernel read 2.9% on
+/// Re (x+iy)³ over the interior, nearly all of it within 0.05 of the boundary, and neither 2400
+/// lobes, an L2 objective, a densify schedule that stops halfway nor one without merging helped;
+/// with 256 bins it read 1.6%. The grid was the second: at 64² an arm is three reference pixels
+/// wide, so a rim pixel's harmonic measure is blurred with the other side of the arm, and a
+/// narrow spike on one side read 5.4% against WoS; at 128² with 3000 lobes it reads 3.8% (1.3%
+/// on Re (x+iy)³). Beyond 0.05 of the boundary x² − y² reads 7.9%, in the body where the arms
+/// meet and the function is small (2.7% with the 128-bin kernel).
+pub const STAR_RECIPE: KernelRecipe = KernelRecipe { res: 128, z_bins: 256, walks: 16000, lobes: 3000, ..DISK_RECIPE };
 
 /// The recipe of the `occluder` and `open-curve` kernels shipped with `gilo poisson demo`: the
 /// CLI defaults (`gilo poisson reference --res 64`, 128 bins for both, then
