@@ -51,7 +51,7 @@ fn backward(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) num:
                     continue;
                 }
                 let p = y * P.grid.width + x;
-                if P.use_mask != 0u && mask[p] != l.id {
+                if P.use_mask != 0u && !mask_admits(mask[p], l.id) {
                     continue;
                 }
                 let pg = pixel_weight_grad(l, f32(x) + 0.5 - l.mx, dy);

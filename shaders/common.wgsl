@@ -145,3 +145,12 @@ fn row_may_hit(l: Lobe, dy: f32) -> bool {
 fn flat_group(wid: vec3<u32>, num: vec3<u32>) -> u32 {
     return wid.y * num.x + wid.x;
 }
+
+// Whether a lobe of id `id` adds at a pixel of mask value `m` (options.rs, mask_admits): an id
+// with the top bit set adds where it shares another bit with m, any other id where it equals m.
+fn mask_admits(m: u32, id: u32) -> bool {
+    if (id & 0x80000000u) != 0u {
+        return (m & id & 0x7fffffffu) != 0u;
+    }
+    return m == id;
+}

@@ -1,6 +1,6 @@
 // Gather stage: one 16x16 workgroup per tile; each invocation owns one pixel and adds, in lobe
 // index order, w * G(p) of every lobe in the tile's list (lobes staged through workgroup memory
-// in batches of 128). With use_mask, a lobe adds only where mask == id. The image accumulates
+// in batches of 128). With use_mask, a lobe adds only where mask_admits(mask, id). The image accumulates
 // across lobe batches (read, add, write), so chunked renders sum in the same order.
 
 struct GatherParams {
@@ -67,7 +67,7 @@ fn gather(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) num: v
         for (var j = 0u; j < nb; j++) {
             let l = cache[j];
             let v = pixel_weight(l, px - l.mx, py - l.my);
-            let e = select(v, 0.0, P.use_mask != 0u && m != l.id);
+            let e = select(v, 0.0, P.use_mask != 0u && !mask_admits(m, l.id));
             acc = acc + l.w * e;
         }
     }

@@ -229,7 +229,7 @@ fn check(a: CheckArgs) -> Result<(), GiloError> {
         .iter()
         .map(|&size| Ok((Solver::new(&kernel, &domain, size, &settings)?, Solver::new(&kernel, &domain, size, &raw)?)))
         .collect::<Result<Vec<_>, GiloError>>()?;
-    for (k, f) in Harmonic::ALL.into_iter().enumerate() {
+    for (k, f) in Harmonic::on(&domain).into_iter().enumerate() {
         for ((w, h), (normalised, unnormalised)) in sizes.iter().copied().zip(&solvers) {
             let solver = if f == Harmonic::One { unnormalised } else { normalised };
             let c = harmonic::check(solver, f, a.samples, a.inset)?;
@@ -319,7 +319,7 @@ fn fit(a: FitArgs) -> Result<(), GiloError> {
         .in_file(&a.reference));
     }
     let noise = reference.noise_rel_l2();
-    let slicer = kernel_slicer(&reference)?;
+    let slicer = kernel_slicer(&domain, &reference)?;
     let config = |budget| FitConfig {
         checkpoint_every: a.checkpoint_every,
         objective: a.objective,

@@ -6,7 +6,7 @@ use clap::Args;
 use gilo_core::{GiloError, Mixture};
 use gilo_poisson::Domain;
 use gilo_poisson::demo::{DemoConfig, DomainRun, Step};
-use gilo_poisson::kernel::{COMPLEX_RECIPE, DISK_RECIPE, KernelRecipe, STAR_RECIPE, make_kernel};
+use gilo_poisson::kernel::{COMPLEX_RECIPE, DISK_RECIPE, KernelRecipe, OPEN_CURVE_RECIPE, STAR_RECIPE, make_kernel};
 use gilo_report::{HtmlPage, write_json};
 use indicatif::ProgressBar;
 use serde_json::{Value, json};
@@ -23,7 +23,7 @@ pub(crate) const DOMAINS: [(&str, &[u8], KernelRecipe); 4] = [
     ("disk", DISK_KERNEL, DISK_RECIPE),
     ("star", STAR_KERNEL, STAR_RECIPE),
     ("occluder", OCCLUDER_KERNEL, COMPLEX_RECIPE),
-    ("open-curve", OPEN_CURVE_KERNEL, COMPLEX_RECIPE),
+    ("open-curve", OPEN_CURVE_KERNEL, OPEN_CURVE_RECIPE),
 ];
 
 /// Options of `gilo poisson demo`.
@@ -34,7 +34,7 @@ pub struct PoissonDemoArgs {
     out: PathBuf,
     /// Recompute the WoS references and refit every kernel instead of using the shipped ones
     /// (the shipped ones were made this way: about 20 minutes for the disk, 15 for the star and
-    /// 3–5 for each other domain here).
+    /// 3–10 for each other domain here).
     #[arg(long)]
     refit: bool,
     /// Resolution of the accuracy images.

@@ -41,7 +41,9 @@ pub struct RenderArgs {
     /// Patch-id mask: a greyscale or indexed PNG of the output size.
     #[arg(long, requires = "patch_ids")]
     pub mask: Option<PathBuf>,
-    /// JSON array (or {"patch_ids": [...]}) of one u32 patch id per lobe.
+    /// JSON array (or {"patch_ids": [...]}) of one u32 patch id per lobe: a lobe adds where the
+    /// mask equals its id; an id with the top bit (2^31) set adds where it shares any other bit
+    /// with the mask value.
     #[arg(long, requires = "mask")]
     pub patch_ids: Option<PathBuf>,
 }

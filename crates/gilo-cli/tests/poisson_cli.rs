@@ -201,17 +201,24 @@ fn shipped_disk_kernel_meets_the_two_percent_target() {
     }
 }
 
+/// The open curve's bounds on the slit angle over 2π (inset, interior), which jumps by 1 across
+/// the slit: measured 3.2% and 6.0% with the faces cut (3000 lobes; 3.3% and 6.4% with 1200),
+/// where the kernel fitted uncut read 3.2% and 10.4% (its error a line along the whole slit).
+/// What remains sits at the two tips, where the function winds through every value.
+const SLIT_ANGLE_BOUNDS: (f64, f64) = (0.036, 0.065);
+
 /// The shipped kernels against exact harmonic solutions (no Monte Carlo noise), at 128².
 ///
 /// Per domain: bounds beyond 0.05 of the boundary and over the whole interior for the normalised
 /// solve (`u = K[g] / K[1]`, the default), each a little above what was measured, and for the
 /// kernel's own unit response `K[1]` (unnormalised, f ≡ 1), which guards the fit itself.
 /// Normalised, measured: disk 0.3–1.1% over the interior, occluder 0.4–1.3%, open-curve
-/// 0.4–1.8% (its kernel fitted with two-faced slits) and star 0.4–1.3% (its kernel fitted to
+/// 0.4–1.9% (its kernel fitted with two-faced slits, cut in the splat; 2.0% on Re (x+iy)³
+/// beyond the inset, guarded at 2.5%) and star 0.4–1.3% (its kernel fitted to
 /// 256 z bins at 128²; the 128-bin one at 64² read 0.4–2.9%), all within the 2%. Beyond
 /// the inset the star reads 0.6–7.9%: its x² − y² is small in the body, where the arms meet,
 /// and is guarded at 8.5%. Unnormalised the same kernels read 1.7–2.8%, 4.6% (star), 2.4–3.6%
-/// and 2.9–3.3%.
+/// and 3.3%.
 #[test]
 fn shipped_kernels_against_exact_harmonic_solutions() {
     // (domain, normalised inset bound, normalised interior bound, unit-response inset, interior)
@@ -219,7 +226,7 @@ fn shipped_kernels_against_exact_harmonic_solutions() {
         ("disk", 0.02, 0.02, 0.02, 0.04),
         ("star", 0.085, 0.02, 0.035, 0.06),
         ("occluder", 0.02, 0.02, 0.025, 0.045),
-        ("open-curve", 0.02, 0.02, 0.025, 0.04),
+        ("open-curve", 0.025, 0.02, 0.025, 0.04),
     ];
     for (name, inset_bound, all_bound, unit_inset, unit_all) in cases {
         let file = Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("data/poisson_{name}_kernel.safetensors"));
@@ -228,7 +235,7 @@ fn shipped_kernels_against_exact_harmonic_solutions() {
         let settings = SolveSettings::exact(Backend::Cpu);
         let normalised = Solver::new(&kernel, &domain, (128, 128), &settings).unwrap();
         let raw = Solver::new(&kernel, &domain, (128, 128), &SolveSettings { normalise: false, ..settings }).unwrap();
-        for f in Harmonic::ALL {
+        for f in Harmonic::on(&domain) {
             let unit = f == Harmonic::One;
             let c = harmonic::check(if unit { &raw } else { &normalised }, f, 1024, 0.05).unwrap();
             println!(
@@ -241,7 +248,11 @@ fn shipped_kernels_against_exact_harmonic_solutions() {
                 c.inset.worst,
                 c.rim_bias
             );
-            let (inset_bound, all_bound) = if unit { (unit_inset, unit_all) } else { (inset_bound, all_bound) };
+            let (inset_bound, all_bound) = match f {
+                Harmonic::One => (unit_inset, unit_all),
+                Harmonic::SlitAngle => SLIT_ANGLE_BOUNDS,
+                _ => (inset_bound, all_bound),
+            };
             assert!(c.inset.rel_l2 <= inset_bound, "{name} {}: {} beyond the inset", f.name(), c.inset.rel_l2);
             assert!(c.all.rel_l2 <= all_bound, "{name} {}: {} over the interior", f.name(), c.all.rel_l2);
         }
@@ -290,9 +301,10 @@ fn demo_writes_a_complete_report() {
             let change = row["rel_l2_vs_unculled"].as_f64().unwrap();
             assert!(row["budget"].is_f64() && change < 0.02, "{domain}: {row}");
         }
-        // Exact harmonic solutions: three functions, finite errors, every error map written.
+        // Exact harmonic solutions: three functions (four with the slit angle on the slit), finite
+        // errors, every error map written (named by the function's index in Harmonic::on).
         let harmonic = r["harmonic"].as_array().unwrap();
-        assert_eq!(harmonic.len(), 3);
+        assert_eq!(harmonic.len(), if domain == "open-curve" { 4 } else { 3 });
         for (k, h) in harmonic.iter().enumerate() {
             let err = h["rel_l2"].as_f64().unwrap();
             assert!(err.is_finite() && err < 0.2, "{domain}: {h}");

@@ -13,14 +13,15 @@ use crate::init::initial_mixture;
 use crate::loss::{ImageShape, LossKind, Mask, loss};
 use crate::merge::{RunnallsOptions, Target, reduce_runnalls};
 use crate::params::{Group, MixtureGrad, Params};
-use crate::slice::{slice_backward, slice_forward};
+use crate::slice::{SliceCache, slice_backward, slice_forward};
 use crate::slicer::{Slice, Slicer};
 use crate::tone::Tone;
 use gilo_core::io::AtomicFile;
 use gilo_core::synthetic::Rng;
 use gilo_core::{GiloError, Mixture, Result};
 use gilo_image::Image;
-use gilo_raster::render::{Backend, RenderOptions, render_backward, render_mixture};
+use gilo_raster::MaskImage;
+use gilo_raster::render::{Backend, PatchMask, RenderOptions, render_backward, render_mixture};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::borrow::Cow;
@@ -673,8 +674,19 @@ fn prepare(slicer: &dyn Slicer, k: usize, tone: Tone, backend: Backend) -> Resul
 
 /// The slice of `m` that `p` describes, rendered as its reference was sampled.
 fn render_prepared(m: &Mixture, p: &Prepared) -> Result<Image> {
-    let (s, _) = slice_forward(m, &p.slice.spec)?;
-    render_mixture(&s, &p.options)
+    let (s, cache) = slice_forward(m, &p.slice.spec)?;
+    render_mixture(&s, &masked_options(m, &cache, p).unwrap_or_else(|| p.options.clone()))
+}
+
+/// The render options of slice `p` with its lobe mask applied to the lobes `cache` sliced from
+/// `m` (each takes its source lobe's id), or `None` when the slice has no lobe mask.
+fn masked_options(m: &Mixture, cache: &SliceCache, p: &Prepared) -> Option<RenderOptions> {
+    let lm = p.slice.lobe_mask.as_deref()?;
+    let ids = cache.sources().iter().map(|&i| lm.id_of(m.lobe(i).mean[lm.axis])).collect();
+    let (width, height) = (p.options.width, p.options.height);
+    let mut options = p.options.clone();
+    options.mask = Some(PatchMask { mask: MaskImage { width, height, ids: lm.pixels.clone() }, patch_ids: ids });
+    Some(options)
 }
 
 /// The loss of one slice and its gradient by hand-written backward passes, in order: tone curve,
@@ -682,7 +694,9 @@ fn render_prepared(m: &Mixture, p: &Prepared) -> Result<Image> {
 fn slice_loss_and_grad(params: &Params, p: &Prepared, cfg: &FitConfig) -> Result<(f64, Vec<f64>, Vec<f64>)> {
     let m = params.to_mixture()?;
     let (sliced, cache) = slice_forward(&m, &p.slice.spec)?;
-    let rendered = render_mixture(&sliced, &p.options)?;
+    let masked = masked_options(&m, &cache, p);
+    let options = masked.as_ref().unwrap_or(&p.options);
+    let rendered = render_mixture(&sliced, options)?;
     let reference = &p.slice.reference;
     let shape =
         ImageShape { width: reference.width as usize, height: reference.height as usize, channels: reference.channels };
@@ -704,7 +718,7 @@ fn slice_loss_and_grad(params: &Params, p: &Prepared, cfg: &FitConfig) -> Result
         }
     }
     let dimg = Image::from_data(reference.width, reference.height, reference.channels, dimg)?;
-    let lg = render_backward(&sliced, &p.options, &dimg)?;
+    let lg = render_backward(&sliced, options, &dimg)?;
     let upstream = MixtureGrad { weight: lg.weight, mean: lg.mean, cov: lg.cov };
     let g_mix = slice_backward(&m, &cache, &upstream)?;
     // Split score: the mean gradient in the lobe's own whitened frame, ‖Lᵀ ∂L/∂μ‖ (the loss change

@@ -249,6 +249,13 @@ pub struct SliceCache {
     sign: Vec<f64>,
 }
 
+impl SliceCache {
+    /// The source lobe of each sliced lobe, in the sliced mixture's order.
+    pub fn sources(&self) -> &[usize] {
+        &self.source
+    }
+}
+
 /// Slices `m` by `spec`, returning the sliced mixture and the cache for [`slice_backward`].
 /// Without a period or span, sliced lobe `i` comes from lobe `i`; a periodic slice appends the
 /// images, and a span slice skips the lobes of other spans.

@@ -9,6 +9,7 @@ use crate::slice::{Folding, SliceSpec, ZSpan, span_of, spans_cover_unit};
 use gilo_core::{GiloError, Result};
 use gilo_image::Filter;
 use gilo_image::Image;
+use std::sync::Arc;
 
 /// One reference slice.
 #[derive(Debug, Clone)]
@@ -25,6 +26,34 @@ pub struct Slice {
     /// averages (images; lobes narrower than a pixel must not alias into spikes), `Point` for
     /// values at pixel centres (a Walk-on-Spheres estimate per pixel).
     pub filter: Filter,
+    /// An optional render mask whose lobe ids follow the lobes' own coordinates (a Poisson
+    /// kernel's faces of a slit); the fit renders through it as the solve will.
+    pub lobe_mask: Option<Arc<LobeMask>>,
+}
+
+/// A render mask for the sliced lobes of an N-d mixture: the pixel ids of a
+/// [`PatchMask`](gilo_raster::PatchMask), and each lobe's id read from its source lobe's mean on
+/// one coordinate (taken modulo 1): the id of the first interval `[lo, hi)` holding it, else
+/// `other`. So lobes keep their id through a slice, and a solve that applies the same rule to
+/// the same mixture renders as the fit did.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LobeMask {
+    /// W×H pixel ids of the slice's image.
+    pub pixels: Vec<u32>,
+    /// The coordinate of the N-d mixture whose mean picks the id.
+    pub axis: usize,
+    /// `(lo, hi, id)`, tried in order.
+    pub intervals: Vec<(f64, f64, u32)>,
+    /// The id of a lobe in no interval.
+    pub other: u32,
+}
+
+impl LobeMask {
+    /// The id of a lobe whose mean on [`LobeMask::axis`] is `coordinate`.
+    pub fn id_of(&self, coordinate: f64) -> u32 {
+        let c = coordinate.rem_euclid(1.0);
+        self.intervals.iter().find(|&&(lo, hi, _)| lo <= c && c < hi).map_or(self.other, |&(_, _, id)| id)
+    }
 }
 
 /// A source of reference slices for fitting an N-d mixture.
@@ -117,6 +146,7 @@ impl Slicer for ImageSlicer {
             mask: None,
             domain: self.domain,
             filter: self.filter,
+            lobe_mask: None,
         })
     }
     fn bounds(&self) -> Vec<[f64; 2]> {
@@ -145,6 +175,7 @@ pub struct VolumeSlicer {
     domain: [f64; 4],
     spans: Vec<ZSpan>,
     filter: Filter,
+    lobe_mask: Option<Arc<LobeMask>>,
 }
 
 impl VolumeSlicer {
@@ -160,7 +191,14 @@ impl VolumeSlicer {
         {
             return Err(GiloError::Dimension("one W×H mask per slice is required".into()));
         }
-        Ok(Self { slices, masks, domain: [0.0, 0.0, 1.0, 1.0], spans: Vec::new(), filter: Filter::Pixel })
+        Ok(Self {
+            slices,
+            masks,
+            domain: [0.0, 0.0, 1.0, 1.0],
+            spans: Vec::new(),
+            filter: Filter::Pixel,
+            lobe_mask: None,
+        })
     }
 
     /// The same stack over the world rectangle `[x0, y0, x1, y1]` (render convention).
@@ -188,6 +226,20 @@ impl VolumeSlicer {
     pub fn with_filter(mut self, filter: Filter) -> Self {
         self.filter = filter;
         self
+    }
+
+    /// The same stack rendered through `mask` (its pixels one W×H image, its axis z).
+    pub fn with_lobe_mask(mut self, mask: LobeMask) -> Result<Self> {
+        let pixels = (self.slices[0].width * self.slices[0].height) as usize;
+        if mask.pixels.len() != pixels || mask.axis != 2 {
+            return Err(GiloError::Dimension(format!(
+                "a lobe mask of {} pixels on axis {} for {pixels}-pixel slices of a 3D mixture (axis 2)",
+                mask.pixels.len(),
+                mask.axis
+            )));
+        }
+        self.lobe_mask = Some(Arc::new(mask));
+        Ok(self)
     }
 
     /// The z coordinate of slice `k`.
@@ -220,6 +272,7 @@ impl Slicer for VolumeSlicer {
             mask: self.masks.as_ref().map(|m| m[index].clone()),
             domain: self.domain,
             filter: self.filter,
+            lobe_mask: self.lobe_mask.clone(),
         })
     }
     fn bounds(&self) -> Vec<[f64; 2]> {

@@ -5,10 +5,11 @@
 use gilo_core::synthetic::Rng;
 use gilo_core::{Mixture, ops};
 use gilo_fit::fit::{Budget, FitConfig, Fitter, Objective, Outcome, SliceChoice};
-use gilo_fit::slicer::{ImageSlicer, Slicer, VolumeSlicer};
+use gilo_fit::slicer::{ImageSlicer, LobeMask, Slicer, VolumeSlicer};
 use gilo_fit::tone::Tone;
 use gilo_image::Filter;
 use gilo_image::Image;
+use gilo_raster::ANY_BIT;
 use gilo_raster::render::{Backend, RenderOptions, render_mixture};
 use std::sync::atomic::{AtomicBool, Ordering};
 
@@ -63,6 +64,59 @@ fn end_to_end_gradient_matches_finite_differences() {
             let err = (numeric - slope).abs() / numeric.abs().max(1e-12);
             assert!(err < 0.02, "{tone:?} trial {trial}: analytic {slope:e} vs numeric {numeric:e}");
         }
+    }
+}
+
+/// A lobe mask renders each sliced lobe under its source lobe's id: on the right half, whose
+/// pixels lack bit 2, the lobes with z mean below ½ are gone; the left half sees all. The
+/// gradient through the mask matches finite differences.
+#[test]
+fn a_lobe_mask_cuts_lobes_by_their_z_mean_and_keeps_its_gradient() {
+    let mut rng = Rng::new(9);
+    let (w, h, k) = (32u32, 24u32, 4usize);
+    let mut truth = Mixture::new(3, 1).unwrap();
+    for i in 0..6 {
+        let s = rng.uniform(0.1, 0.2);
+        let mean = [rng.uniform(0.3, 0.7), rng.uniform(0.3, 0.7), 0.1 + 0.15 * i as f64];
+        truth.push(&[0.05], &mean, &[s * s, 0.0, 0.0, 0.0, s * s, 0.0, 0.0, 0.0, 0.3 * 0.3]).unwrap();
+    }
+    let slices: Vec<Image> = (0..k)
+        .map(|i| render(&ops::condition_on(&truth, &[2], &[(i as f64 + 0.5) / k as f64]).unwrap(), w, h))
+        .collect();
+    let pixels: Vec<u32> = (0..w * h).map(|p| if p % w < w / 2 { !ANY_BIT } else { !ANY_BIT & !2 }).collect();
+    let mask = LobeMask { pixels, axis: 2, intervals: vec![(0.0, 0.5, ANY_BIT | 2)], other: ANY_BIT | 1 };
+    let slicer = VolumeSlicer::new(slices, None).unwrap().with_lobe_mask(mask.clone()).unwrap();
+    assert!(VolumeSlicer::new(vec![Image::zeros(4, 4, 1)], None).unwrap().with_lobe_mask(mask).is_err());
+    let fitter = Fitter::from_mixture(&slicer, quick(Budget::Lobes(6), 10), &truth, Backend::Cpu).unwrap();
+    let m = fitter.mixture().unwrap();
+    for slice in 0..k {
+        let z = (slice as f64 + 0.5) / k as f64;
+        let rendered = fitter.render_slice(slice).unwrap();
+        let mut high = Mixture::new(3, 1).unwrap();
+        for l in m.lobes().filter(|l| l.mean[2] >= 0.5) {
+            high.push(l.weight, l.mean, l.cov).unwrap();
+        }
+        let all = render(&ops::condition_on(&m, &[2], &[z]).unwrap(), w, h);
+        let only_high = render(&ops::condition_on(&high, &[2], &[z]).unwrap(), w, h);
+        for p in 0..(w * h) as usize {
+            let expect = if p % w as usize >= w as usize / 2 { only_high.data[p] } else { all.data[p] };
+            assert!((rendered.data[p] - expect).abs() <= 1e-5 * expect.abs().max(1e-3), "slice {slice} pixel {p}");
+        }
+    }
+    let params = fitter.state().params.clone();
+    let (_, grad) = fitter.loss_and_grad(&params, 1).unwrap();
+    for trial in 0..3 {
+        let dir: Vec<f64> = (0..params.data.len()).map(|_| rng.uniform(-1.0, 1.0)).collect();
+        let slope: f64 = grad.iter().zip(&dir).map(|(g, d)| g * d).sum();
+        let at = |s: f64| {
+            let mut p = params.clone();
+            p.data.iter_mut().zip(&dir).for_each(|(x, d)| *x += s * d);
+            fitter.loss_and_grad(&p, 1).unwrap().0
+        };
+        let h = 1e-4;
+        let numeric = (at(h) - at(-h)) / (2.0 * h);
+        let err = (numeric - slope).abs() / numeric.abs().max(1e-12);
+        assert!(err < 0.02, "trial {trial}: analytic {slope:e} vs numeric {numeric:e}");
     }
 }
 

@@ -124,7 +124,7 @@ impl Domain {
         Self::from_json_str(&text).map_err(|e| e.in_file(path))
     }
 
-    /// A built-in domain by name: `disk`, `square`, `occluder`, `open-curve` or `star`
+    /// A built-in domain by name: `disk`, `square`, `occluder`, `open-curve`, `star` or `octopus`
     /// (see [`Domain::BUILTINS`]).
     pub fn builtin(name: &str) -> Result<Self> {
         let curves = crate::shapes::builtin(name).ok_or_else(|| {
@@ -134,7 +134,7 @@ impl Domain {
     }
 
     /// Names accepted by [`Domain::builtin`].
-    pub const BUILTINS: [&'static str; 5] = crate::shapes::NAMES;
+    pub const BUILTINS: [&'static str; 6] = crate::shapes::NAMES;
 
     /// A built-in name, else a JSON file path (the CLI's `--domain D`).
     pub fn load(spec: &str) -> Result<Self> {
@@ -253,6 +253,12 @@ impl Domain {
             Some(hit) => self.boundary_point(p, hit),
             None => self.closest_point(p),
         }
+    }
+
+    /// The closest boundary point to `p` if one lies within `bound`, else `None` (a pruned search
+    /// that never falls back to the full one).
+    pub fn closest_point_if_within(&self, p: [f64; 2], bound: f64) -> Option<BoundaryPoint> {
+        self.bvh.closest_within(p, bound * bound).map(|hit| self.boundary_point(p, hit))
     }
 
     /// Bounds `(lower, upper)` on the distance `d` from `p` to the boundary, `lower ≤ d ≤ upper`

@@ -5,7 +5,7 @@
 //! kernel are tested.
 
 use crate::boundary::fit_samples_adaptive;
-use crate::domain::Domain;
+use crate::domain::{Domain, span_of};
 use crate::solve::Solver;
 use gilo_core::{Mixture, Result};
 use gilo_image::Image;
@@ -27,11 +27,23 @@ pub enum Harmonic {
     Cubic,
     /// `eˣ cos y`, Re e^(x + iy).
     ExpCos,
+    /// The angle the domain's slits subtend, over 2π: `Σ_slits Σ_segments ∠(a − x, b − x) / 2π`,
+    /// a double layer of unit density on each open curve. It is harmonic off the slits and jumps
+    /// by 1 across each, so its faces carry different values, the case a kernel's lobes must
+    /// not blur ([`crate::faces`]). It is 0 on a domain without slits ([`Harmonic::on`]).
+    SlitAngle,
 }
 
 impl Harmonic {
-    /// All the test functions.
+    /// The test functions of every domain ([`Harmonic::on`] adds the slit angle).
     pub const ALL: [Harmonic; 4] = [Harmonic::One, Harmonic::Saddle, Harmonic::Cubic, Harmonic::ExpCos];
+
+    /// The test functions of `domain`: [`Harmonic::ALL`], and [`Harmonic::SlitAngle`] when it
+    /// has a slit.
+    pub fn on(domain: &Domain) -> Vec<Harmonic> {
+        let slits = domain.curves().iter().any(|c| !c.closed);
+        Self::ALL.into_iter().chain(slits.then_some(Harmonic::SlitAngle)).collect()
+    }
 
     /// A short name for tables.
     pub fn name(self) -> &'static str {
@@ -40,25 +52,44 @@ impl Harmonic {
             Harmonic::Saddle => "x²−y²",
             Harmonic::Cubic => "Re (x+iy)³",
             Harmonic::ExpCos => "eˣ cos y",
+            Harmonic::SlitAngle => "slit angle/2π",
         }
     }
 
-    /// `f(x, y)`.
-    pub fn eval(self, [x, y]: [f64; 2]) -> f64 {
+    /// `f(x, y)` (on `domain`, whose slits [`Harmonic::SlitAngle`] reads).
+    pub fn eval(self, domain: &Domain, [x, y]: [f64; 2]) -> f64 {
         match self {
             Harmonic::One => 1.0,
             Harmonic::Saddle => x * x - y * y,
             Harmonic::Cubic => x * x * x - 3.0 * x * y * y,
             Harmonic::ExpCos => x.exp() * y.cos(),
+            Harmonic::SlitAngle => slit_angle(domain, [x, y]),
         }
     }
 
-    /// `n` samples `(z, f(point_at(z)))` at `z = (k + ½)/n`, the CSV a user would write.
+    /// `n` samples `(z, f(point_at(z)))` at `z = (k + ½)/n`, the CSV a user would write. On a
+    /// slit each face takes `f`'s limit from its own side (the left of increasing z).
     pub fn boundary_samples(self, domain: &Domain, n: usize) -> Vec<(f64, f64)> {
+        let nudge = FACE_NUDGE * domain.diagonal();
+        let spans = domain.z_spans();
         (0..n)
             .map(|k| {
                 let z = (k as f64 + 0.5) / n as f64;
-                (z, self.eval(domain.point_at(z)))
+                let p = domain.point_at(z);
+                let c = span_of(&spans, z);
+                if domain.curves()[c].closed {
+                    return (z, self.eval(domain, p));
+                }
+                // The walk's direction at z, within z's own face (never across the span's ends
+                // or the far tip at its middle); its interior side is on the left.
+                let span = spans[c];
+                let mid = 0.5 * (span.lo + span.hi);
+                let (lo, hi) = if z < mid { (span.lo, mid) } else { (mid, span.hi) };
+                let dz = (0.25 / (n as f64 * 64.0)).min(0.25 * (hi - lo));
+                let (a, b) = (domain.point_at((z - dz).max(lo)), domain.point_at((z + dz).min(hi - dz * 1e-3)));
+                let (tx, ty) = (b[0] - a[0], b[1] - a[1]);
+                let norm = tx.hypot(ty).max(f64::MIN_POSITIVE);
+                (z, self.eval(domain, [p[0] - nudge * ty / norm, p[1] + nudge * tx / norm]))
             })
             .collect()
     }
@@ -77,11 +108,30 @@ impl Harmonic {
         for (p, v) in data.iter_mut().enumerate() {
             if inside[p] {
                 let (i, j) = ((p % width as usize) as u32, (p / width as usize) as u32);
-                *v = self.eval(grid.pixel_centre(i, j)) as f32;
+                *v = self.eval(domain, grid.pixel_centre(i, j)) as f32;
             }
         }
         Image::from_data(width, height, 1, data)
     }
+}
+
+/// How far off a slit its faces' boundary values are read, as a share of the domain's diagonal.
+const FACE_NUDGE: f64 = 1e-9;
+
+/// [`Harmonic::SlitAngle`] at `p`: the signed angles the segments of every open curve subtend
+/// from `p`, summed, over 2π.
+fn slit_angle(domain: &Domain, p: [f64; 2]) -> f64 {
+    let subtended = |a: [f64; 2], b: [f64; 2]| {
+        let (ax, ay, bx, by) = (a[0] - p[0], a[1] - p[1], b[0] - p[0], b[1] - p[1]);
+        (ax * by - ay * bx).atan2(ax * bx + ay * by)
+    };
+    let total: f64 = domain
+        .curves()
+        .iter()
+        .filter(|c| !c.closed)
+        .flat_map(|c| c.points.windows(2).map(|s| subtended(s[0], s[1])))
+        .sum();
+    total / std::f64::consts::TAU
 }
 
 /// How far a solution is from an exact one over a mask.

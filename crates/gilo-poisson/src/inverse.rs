@@ -21,6 +21,7 @@
 use crate::boundary::{Z_OVERLAP_CUTOFF, split_by_span};
 use crate::domain::Domain;
 use crate::domain::{ZSpan, span_of};
+use crate::faces::{FaceBands, PLAIN_LOBE};
 use crate::solve::{SolveSettings, normalise, solve_options, unit_response};
 use gilo_core::{GiloError, Mixture, Result, linalg};
 use gilo_fit::adam::{Adam, AdamConfig, ParamGroup, Schedule};
@@ -79,6 +80,8 @@ pub struct InverseProblem<'a> {
     spans: Vec<ZSpan>,
     /// The kernel's lobes by span ([`split_by_span`]).
     parts: Vec<Mixture>,
+    /// The splat id of each lobe of each part ([`FaceBands::lobe_id`]).
+    lobe_ids: Vec<Vec<u32>>,
     options: gilo_raster::render::RenderOptions,
     mask: Vec<u8>,
     /// The interior pixels (the same as `mask`), where solves are normalised.
@@ -120,12 +123,16 @@ impl<'a> InverseProblem<'a> {
     ) -> Result<Self> {
         let spans = domain.z_spans();
         let parts = split_by_span(kernel, &spans, 2)?;
-        let lobes = k * 3 * kernel.len();
-        let options = solve_options(domain, target.width, target.height, lobes, &SolveSettings::exact(backend))?;
+        let options = solve_options(kernel, domain, target.width, target.height, &SolveSettings::exact(backend))?;
+        let faces = FaceBands::of_kernel(kernel, domain)?;
+        let lobe_ids = parts
+            .iter()
+            .map(|part| part.lobes().map(|l| faces.as_ref().map_or(PLAIN_LOBE, |f| f.lobe_id(l.mean[2]))).collect())
+            .collect();
         let grid = domain.grid(target.width, target.height)?;
         let interior = domain.interior(&grid);
         let mask = interior.iter().map(|&b| u8::from(b)).collect();
-        Ok(Self { kernel, target, k, spans, parts, options, mask, interior, unit })
+        Ok(Self { kernel, target, k, spans, parts, lobe_ids, options, mask, interior, unit })
     }
 
     /// The output mixture of parameters `p = [v | m | ρ]`, pair by pair (z-culled), with the
@@ -160,10 +167,10 @@ impl<'a> InverseProblem<'a> {
                 }
             }
         }
-        // The patch ids were sized for every pair; all are the interior's id.
+        // Each output lobe takes its kernel lobe's id (its face of a slit, or none).
         let mut options = self.options.clone();
         if let Some(m) = options.mask.as_mut() {
-            m.patch_ids.truncate(out.len());
+            m.patch_ids = pairs.iter().map(|p| self.lobe_ids[p.span][p.kernel]).collect();
         }
         Ok((out, pairs, options))
     }

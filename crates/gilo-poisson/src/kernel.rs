@@ -1,6 +1,8 @@
 //! Fitting the Poisson kernel P(x, y, z) as a 3D mixture through its slices at z (the paper's
 //! §5.1, Fig. 7): condition at each reference bin's z, splat with the interior mask, compare.
 
+use crate::domain::Domain;
+use crate::faces::{FACE_BAND_KEY, FACE_BAND_PIXELS, FaceBands};
 use crate::reference::ReferenceVolume;
 use crate::wos::WosOptions;
 use gilo_core::{Mixture, Result};
@@ -18,13 +20,29 @@ use std::sync::atomic::AtomicBool;
 /// span sees only the lobes of that span, and their images at `z ± p_c` on a closed curve, as
 /// the solve pairs them with `g`). Slices are taken at the bin centres, unfiltered in z: the z
 /// filters tried (blurring by `Δz²/12` or `Δz²/2π`) helped one domain and hurt another
-/// (docs/ARCHITECTURE.md).
-pub fn kernel_slicer(reference: &ReferenceVolume) -> Result<VolumeSlicer> {
+/// (docs/ARCHITECTURE.md). On a domain with slits, the slices render through the face cut of
+/// [`reference_faces`], as the solve will.
+pub fn kernel_slicer(domain: &Domain, reference: &ReferenceVolume) -> Result<VolumeSlicer> {
     let masks = vec![reference.mask.clone(); reference.slices.len()];
-    Ok(VolumeSlicer::new(reference.slices.clone(), Some(masks))?
+    let slicer = VolumeSlicer::new(reference.slices.clone(), Some(masks))?
         .with_domain(reference.bbox)?
         .with_z_spans(reference.z_spans.clone())?
-        .with_filter(reference.options.footprint))
+        .with_filter(reference.options.footprint);
+    match reference_faces(domain, reference)? {
+        Some(faces) => {
+            let interior: Vec<bool> = reference.mask.iter().map(|&m| m > 0.0).collect();
+            slicer.with_lobe_mask(faces.lobe_mask(faces.pixel_ids(domain, &reference.grid()?, &interior)))
+        }
+        None => Ok(slicer),
+    }
+}
+
+/// The face cut of a kernel fitted to `reference` on `domain`: a band
+/// [`FACE_BAND_PIXELS`] reference pixels wide, or `None` without slits.
+pub fn reference_faces(domain: &Domain, reference: &ReferenceVolume) -> Result<Option<FaceBands>> {
+    let [x0, y0, x1, y1] = reference.bbox;
+    let pixel = ((x1 - x0) / reference.width as f64).max((y1 - y0) / reference.height as f64);
+    FaceBands::new(domain, FACE_BAND_PIXELS * pixel)
 }
 
 /// The fit settings that suit a Poisson kernel: linear values (the solve is linear in P), and
@@ -86,10 +104,17 @@ pub const DISK_RECIPE: KernelRecipe = KernelRecipe {
 /// meet and the function is small (2.7% with the 128-bin kernel).
 pub const STAR_RECIPE: KernelRecipe = KernelRecipe { res: 128, z_bins: 256, walks: 16000, lobes: 3000, ..DISK_RECIPE };
 
-/// The recipe of the `occluder` and `open-curve` kernels shipped with `gilo poisson demo`: the
-/// CLI defaults (`gilo poisson reference --res 64`, 128 bins for both, then
-/// `gilo poisson fit --gaussians 1200`).
+/// The recipe of the `occluder` kernel shipped with `gilo poisson demo`: the CLI defaults
+/// (`gilo poisson reference --res 64`, 128 bins, then `gilo poisson fit --gaussians 1200`).
 pub const COMPLEX_RECIPE: KernelRecipe = KernelRecipe { res: 64, ..DISK_RECIPE };
+
+/// The recipe of the `open-curve` kernel shipped with `gilo poisson demo`: the occluder's, with
+/// 3000 lobes, fitted through the face cut of its slit ([`crate::faces`]). Against WoS at 4096
+/// walks, 128²: 1200 lobes read 1.5 / 3.8 / 2.5% (wide lobe, narrow spike, sum) and 2.3% on
+/// opposite faces; 3000 read 1.4 / 3.2 / 2.5% and 2.1% (545 s of fit on one core). A 128²
+/// reference with 3000 lobes read 3.9% on Re (x+iy)³ (a blob in the open interior), against
+/// 1.9%; it was not kept.
+pub const OPEN_CURVE_RECIPE: KernelRecipe = KernelRecipe { lobes: 3000, ..COMPLEX_RECIPE };
 
 /// Makes a kernel by `recipe`: the WoS reference, then [`fit_kernel`] with [`fit_config`].
 pub fn make_kernel(
@@ -122,7 +147,7 @@ pub fn fit_kernel(
     stop: &AtomicBool,
     progress: &mut dyn FnMut(&gilo_fit::fit::Progress),
 ) -> Result<(Mixture, Evaluation)> {
-    let slicer = kernel_slicer(reference)?;
+    let slicer = kernel_slicer(domain, reference)?;
     let mut fitter = Fitter::new(&slicer, config, backend)?;
     fitter.run(None, stop, progress)?;
     finish_kernel(&fitter, domain, reference)
@@ -149,6 +174,9 @@ pub fn finish_kernel(
     );
     kernel.meta.insert("domain".into(), json!(domain.to_json()));
     kernel.meta.insert("z_spans".into(), json!(reference.z_spans));
+    if let Some(faces) = reference_faces(domain, reference)? {
+        kernel.meta.insert(FACE_BAND_KEY.into(), json!(faces.band()));
+    }
     Ok((kernel, eval))
 }
 

@@ -15,7 +15,8 @@
 //!   (Haar top-K, K 1D Gaussians per vertex; the paper's Fig. 9).
 //! * [`boundary`], [`kernel`], [`solve`]: boundary values as 1D mixtures, the 3D kernel fit, and
 //!   the closed-form solve with culling and the interior mask; [`inverse`]: boundary values from a
-//!   target solution, through the differentiable solve; [`harmonic`]: exact solutions on any
+//!   target solution, through the differentiable solve; [`faces`]: the cut of each slit's
+//!   faces in the splat; [`harmonic`]: exact solutions on any
 //!   domain for checking kernels; [`target`]: the kernel fit in rounds until it meets an error
 //!   target on those unseen solutions, or the reference's noise forbids it; [`demo`]: the experiment of
 //!   `gilo poisson demo` and of the Poisson section of `gilo demo`.
@@ -26,6 +27,7 @@ mod bvh;
 pub mod demo;
 pub mod disk;
 pub mod domain;
+pub mod faces;
 pub mod harmonic;
 pub mod inverse;
 pub mod kernel;

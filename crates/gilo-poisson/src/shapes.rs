@@ -10,12 +10,16 @@
 //!   Its upper face (left of increasing x) comes first in z, then its lower face.
 //! * `star`: an eight-armed star `r(φ) = 0.3 + 0.65 cos¹²(4φ)` (thin arms, like the paper's
 //!   Octopus), a 2048-gon counter-clockwise from `+x`.
+//! * `octopus`: the paper's timing shape, after its Octopus: a round body `r = 0.3` with eight
+//!   arms `r = 0.3 + 0.62 cos⁶(4t)` that curl, each point turned by `1.1 ((r − 0.3)/0.62)²`
+//!   radians about the centre. The turn depends on `r` alone, so both flanks of an arm turn alike
+//!   and the outline stays simple. A 4096-gon.
 
 use crate::domain::Curve;
 use std::f64::consts::TAU;
 
 /// Names of the built-in domains.
-pub(crate) const NAMES: [&str; 5] = ["disk", "square", "occluder", "open-curve", "star"];
+pub(crate) const NAMES: [&str; 6] = ["disk", "square", "occluder", "open-curve", "star", "octopus"];
 
 /// The curves of a built-in domain, or `None` for an unknown name.
 pub(crate) fn builtin(name: &str) -> Option<Vec<Curve>> {
@@ -25,6 +29,7 @@ pub(crate) fn builtin(name: &str) -> Option<Vec<Curve>> {
         "occluder" => vec![square(), wall()],
         "open-curve" => vec![square(), slit()],
         "star" => vec![polar(2048, |phi| 0.3 + 0.65 * (4.0 * phi).cos().powi(12))],
+        "octopus" => vec![octopus()],
         _ => return None,
     })
 }
@@ -37,6 +42,20 @@ fn polar(n: usize, r: impl Fn(f64) -> f64) -> Curve {
             let (s, c) = phi.sin_cos();
             let rho = r(phi);
             [rho * c, rho * s]
+        })
+        .collect();
+    Curve { points, closed: true }
+}
+
+fn octopus() -> Curve {
+    let n = 4096;
+    let points = (0..n)
+        .map(|k| {
+            let t = TAU * k as f64 / n as f64;
+            let arm = (4.0 * t).cos().powi(6);
+            let r = 0.3 + 0.62 * arm;
+            let (s, c) = (t + 1.1 * arm * arm).sin_cos();
+            [r * c, r * s]
         })
         .collect();
     Curve { points, closed: true }

@@ -1,10 +1,12 @@
 //! The runtime solve (the paper's Fig. 8): boundary values as a 1D mixture, the kernel applied in
 //! closed form with culling (MATH.md §2), the output mixture splatted with the interior mask
+//! (each slit's faces cut apart, [`crate::faces`])
 //! (under the rasteriser's error budget), and the image divided by the kernel's unit response
 //! ([`Solver`]).
 
 use crate::boundary::{SpanValues, fit_samples_adaptive, split_by_span};
 use crate::domain::Domain;
+use crate::faces::{FaceBands, pixel_ids, split_by_face};
 use gilo_core::{CullPolicy, CullStats, GiloError, Mixture, Result, ops};
 use gilo_image::{Image, MaskImage};
 use gilo_raster::render::{Backend, PatchMask, RenderOptions, render_mixture};
@@ -17,6 +19,9 @@ pub struct Solution {
     pub image: Image,
     /// The 2D output mixture.
     pub output: Mixture,
+    /// The splat id of each output lobe (its kernel lobe's face of a slit, [`crate::faces`]):
+    /// a re-render of `output` must use them, with the solve's pixel ids, to keep the cut.
+    pub patch_ids: Vec<u32>,
     /// Culling statistics of the apply.
     pub stats: CullStats,
     /// Seconds spent in apply and in splatting.
@@ -65,32 +70,36 @@ impl SolveSettings {
     }
 }
 
-/// The render options of a solve: the bounding box, a patch mask that keeps the interior, and
-/// the settings' backend and budget.
+/// The render options of a solve of `kernel`: the bounding box, the pixel ids of the interior
+/// and of the kernel's face bands ([`FaceBands::of_kernel`]), and the settings' backend and
+/// budget. The patch ids are left empty: one per output lobe, by [`FaceBands::lobe_id`] of its
+/// kernel lobe's z mean (or [`PLAIN_LOBE`](crate::faces::PLAIN_LOBE)), is the caller's to set.
 pub fn solve_options(
+    kernel: &Mixture,
     domain: &Domain,
     width: u32,
     height: u32,
-    lobes: usize,
     settings: &SolveSettings,
 ) -> Result<RenderOptions> {
-    let interior = domain.interior(&domain.grid(width, height)?);
-    Ok(options_with_interior(domain, &interior, (width, height), lobes, settings))
+    let frame = domain.grid(width, height)?;
+    let interior = domain.interior(&frame);
+    let faces = FaceBands::of_kernel(kernel, domain)?;
+    let ids = pixel_ids(faces.as_ref(), domain, &frame, &interior);
+    Ok(options_with_ids(domain, ids, (width, height), Vec::new(), settings))
 }
 
-/// [`solve_options`] with the interior already computed.
-fn options_with_interior(
+/// The render options of a solve with its pixel and lobe ids.
+fn options_with_ids(
     domain: &Domain,
-    interior: &[bool],
+    ids: Vec<u32>,
     (width, height): (u32, u32),
-    lobes: usize,
+    patch_ids: Vec<u32>,
     settings: &SolveSettings,
 ) -> RenderOptions {
-    let ids = interior.iter().map(|&b| u32::from(b)).collect();
     let mut o = RenderOptions::new(width, height, domain.bbox());
     o.backend = settings.backend;
     o.budget = settings.budget;
-    o.mask = Some(PatchMask { mask: MaskImage { width, height, ids }, patch_ids: vec![1; lobes] });
+    o.mask = Some(PatchMask { mask: MaskImage { width, height, ids }, patch_ids });
     o
 }
 
@@ -118,6 +127,10 @@ pub struct Solver<'a> {
     /// The unit response and the seconds it took, when normalising.
     unit: Option<(Image, f64)>,
     interior: Vec<bool>,
+    /// The kernel's face cut on the domain, if it has one ([`crate::faces`]).
+    faces: Option<FaceBands>,
+    /// The splat's pixel ids: the interior and the faces' bands.
+    pixel_ids: Vec<u32>,
 }
 
 impl<'a> Solver<'a> {
@@ -129,8 +142,11 @@ impl<'a> Solver<'a> {
         if kernel.channels() != 1 {
             return Err(GiloError::Dimension(format!("a Poisson kernel has one channel, not {}", kernel.channels())));
         }
-        let interior = domain.interior(&domain.grid(size.0, size.1)?);
-        let mut solver = Self { kernel, domain, size, settings: *settings, unit: None, interior };
+        let frame = domain.grid(size.0, size.1)?;
+        let interior = domain.interior(&frame);
+        let faces = FaceBands::of_kernel(kernel, domain)?;
+        let pixel_ids = pixel_ids(faces.as_ref(), domain, &frame, &interior);
+        let mut solver = Self { kernel, domain, size, settings: *settings, unit: None, interior, faces, pixel_ids };
         if settings.normalise {
             let start = Instant::now();
             let unit = solver.splat(&unit_values(domain)?)?.image;
@@ -189,22 +205,28 @@ impl<'a> Solver<'a> {
         let t0 = Instant::now();
         let mut output = Mixture::new(nx, self.kernel.channels().max(g.channels()))?;
         let mut stats: Option<CullStats> = None;
+        let mut patch_ids = Vec::new();
         for (c, part) in split_by_span(self.kernel, &spans, nx)?.iter().enumerate() {
-            let (out, more) = ops::apply(part, &values.input_for(c, part)?, policy)?;
-            output.extend_from(&out)?;
-            match stats.as_mut() {
-                Some(total) => add_stats(total, &more),
-                None => stats = Some(more),
+            let input = values.input_for(c, part)?;
+            for (id, group) in split_by_face(part, self.faces.as_ref(), nx)? {
+                let (out, more) = ops::apply(&group, &input, policy)?;
+                patch_ids.resize(patch_ids.len() + out.len(), id);
+                output.extend_from(&out)?;
+                match stats.as_mut() {
+                    Some(total) => add_stats(total, &more),
+                    None => stats = Some(more),
+                }
             }
         }
         let stats = stats.ok_or_else(|| GiloError::InvalidArgument("the domain has no curve".into()))?;
         output.meta.insert("cull".into(), stats.to_json(policy));
         let t1 = Instant::now();
         let (width, height) = self.size;
-        let options = options_with_interior(self.domain, &self.interior, (width, height), output.len(), &self.settings);
+        let options =
+            options_with_ids(self.domain, self.pixel_ids.clone(), (width, height), patch_ids.clone(), &self.settings);
         let image = render_mixture(&output, &options)?;
         let seconds = (t1.duration_since(t0).as_secs_f64(), t1.elapsed().as_secs_f64());
-        Ok(Solution { image, output, stats, seconds })
+        Ok(Solution { image, output, patch_ids, stats, seconds })
     }
 }
 

@@ -32,7 +32,8 @@ const SHRINK: (f64, f64) = (0.5, 0.9);
 
 /// The kernel's largest interior rel L2 on exact harmonic solutions (x² − y², Re (x+iy)³,
 /// eˣ cos y: boundary values no fit sees), normalised solves on a `res × res` grid with
-/// `res = max(reference_res, UNSEEN_MIN_RES)`.
+/// `res = max(reference_res, UNSEEN_MIN_RES)`. The slit angle ([`Harmonic::SlitAngle`]) is left
+/// out: its error at a slit's tips, where it winds through every value, does not fall with the fit.
 pub fn unseen_rel_l2(kernel: &Mixture, domain: &Domain, reference_res: u32, backend: Backend) -> Result<f64> {
     let res = reference_res.max(UNSEEN_MIN_RES);
     let solver = Solver::new(kernel, domain, (res, res), &SolveSettings::exact(backend))?;

@@ -210,3 +210,28 @@ fn a_bent_slit_gets_the_right_face_at_its_vertex() {
         }
     }
 }
+
+/// The built-in outlines are simple: no two segments of a closed curve cross (the curled arms of
+/// the octopus included), so the even–odd interior is the shape drawn.
+#[test]
+fn builtin_closed_outlines_do_not_cross_themselves() {
+    let cross = |a: [f64; 2], b: [f64; 2], c: [f64; 2], d: [f64; 2]| {
+        let side =
+            |p: [f64; 2], q: [f64; 2], r: [f64; 2]| (q[0] - p[0]) * (r[1] - p[1]) - (q[1] - p[1]) * (r[0] - p[0]);
+        side(a, b, c) * side(a, b, d) < 0.0 && side(c, d, a) * side(c, d, b) < 0.0
+    };
+    for name in ["star", "octopus", "disk"] {
+        let d = Domain::builtin(name).unwrap();
+        let pts = &d.curves()[0].points;
+        let n = pts.len();
+        for i in 0..n {
+            let (a, b) = (pts[i], pts[(i + 1) % n]);
+            for j in i + 2..n {
+                if (j + 1) % n == i {
+                    continue;
+                }
+                assert!(!cross(a, b, pts[j], pts[(j + 1) % n]), "{name}: segments {i} and {j} cross");
+            }
+        }
+    }
+}

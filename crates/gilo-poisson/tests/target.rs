@@ -12,7 +12,7 @@ use gilo_raster::render::Backend;
 use std::sync::atomic::AtomicBool;
 
 fn fit(domain: &Domain, reference: &ReferenceVolume, target: f64) -> TargetFit {
-    let slicer = kernel_slicer(reference).unwrap();
+    let slicer = kernel_slicer(domain, reference).unwrap();
     let budget = Budget::TargetRelL2 { rel_l2: slice_target(target, reference.noise_rel_l2()), max_lobes: 400 };
     let first = Fitter::new(&slicer, fit_config(budget, 400, 1), Backend::Cpu).unwrap();
     let target = UnseenTarget { rel_l2: target, max_rounds: 4 };

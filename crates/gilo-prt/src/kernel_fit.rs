@@ -87,6 +87,7 @@ impl<'a> ChartSlicer<'a> {
             mask: Some(mask),
             domain: self.uv_rect,
             filter: Filter::Point,
+            lobe_mask: None,
         })
     }
 
@@ -104,6 +105,7 @@ impl<'a> ChartSlicer<'a> {
             mask: None,
             domain: [0.0, 0.0, 1.0, 1.0],
             filter: Filter::Pixel,
+            lobe_mask: None,
         })
     }
 }

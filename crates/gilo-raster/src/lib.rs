@@ -29,5 +29,5 @@ pub use cutoff::Cutoff;
 /// The image, mask and pixel-grid types of the rasteriser's signatures (from gilo-image).
 pub use gilo_image::{Filter, Frame, Image, MaskImage};
 pub use grad::LobeGrads;
-pub use options::{Backend, PatchMask, RenderOptions, Tuning};
+pub use options::{ANY_BIT, Backend, PatchMask, RenderOptions, Tuning, mask_admits};
 pub use render::{RenderReport, render_backward, render_mixture, render_mixture_report};

@@ -45,7 +45,7 @@ pub struct RasterLobe {
     pub q_cut: f32,
     /// `1/(q_cut − q_in)`, the taper slope.
     pub inv_band: f32,
-    /// Patch id: the lobe adds only where the mask equals it (when a mask is used).
+    /// Patch id: the lobe adds only where the mask admits it ([`crate::options::mask_admits`]), when a mask is used.
     pub id: u32,
     /// Half-width of the support's bounding box in pixels, `√(q_cut Σ_px,xx)`.
     pub ext_x: f32,

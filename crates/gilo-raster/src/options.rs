@@ -65,10 +65,23 @@ impl Default for Tuning {
     }
 }
 
+/// A lobe id with this bit set is a set of bits, not a patch: it adds at every pixel whose id
+/// shares one of its other bits, `(pixel & id & !ANY_BIT) ≠ 0` (so one lobe may reach several
+/// kinds of pixel, as a Poisson kernel lobe of one face of a slit reaches all of the interior
+/// but the far face's band). Ids without it add where the pixel's id equals theirs.
+pub const ANY_BIT: u32 = 1 << 31;
+
+/// Whether a lobe of id `id` adds at a pixel of mask value `pixel` (see [`PatchMask`], [`ANY_BIT`]).
+#[inline(always)]
+pub fn mask_admits(pixel: u32, id: u32) -> bool {
+    if id & ANY_BIT != 0 { pixel & id & !ANY_BIT != 0 } else { pixel == id }
+}
+
 /// A patch mask: the id image and one patch id per lobe.
 #[derive(Debug, Clone, PartialEq)]
 pub struct PatchMask {
-    /// W×H ids; a lobe adds at a pixel only where the id equals its own.
+    /// W×H ids; a lobe adds at a pixel only where the id equals its own, or, for an id with
+    /// [`ANY_BIT`] set, where they share a bit ([`mask_admits`]).
     pub mask: MaskImage,
     /// One id per lobe of the mixture.
     pub patch_ids: Vec<u32>,

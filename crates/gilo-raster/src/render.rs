@@ -2,8 +2,9 @@
 //! gradient to the lobes, on the GPU or the CPU with one meaning.
 //!
 //! Pixel `(i, j)` gets `Σ_k w_k N(p_ij; μ_k, Σ_k + F) · s_k(q)` (F the filter's variance, s the
-//! taper of [`crate::cutoff`]), and with a patch mask only lobes whose id equals the mask value
-//! at that pixel contribute.
+//! taper of [`crate::cutoff`]), and with a patch mask only lobes the mask value at that pixel
+//! admits contribute: those whose id equals it, or, for ids with [`ANY_BIT`], share a bit with it
+//! ([`mask_admits`]).
 
 use crate::cpu::{self, ForwardStats};
 use crate::gpu::{self, Availability, GpuContext};
@@ -11,7 +12,7 @@ use crate::grad::LobeGrads;
 use crate::lobe;
 use crate::options::Job;
 /// The options of these entry points (defined in [`crate::options`]).
-pub use crate::options::{Backend, PatchMask, RenderOptions, Tuning};
+pub use crate::options::{ANY_BIT, Backend, PatchMask, RenderOptions, Tuning, mask_admits};
 use crate::tiles::TileGrid;
 use gilo_core::{GiloError, Mixture, Result};
 use gilo_image::{Filter, Frame, Image};

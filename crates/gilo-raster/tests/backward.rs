@@ -6,7 +6,8 @@ mod common;
 use common::*;
 use gilo_core::Mixture;
 use gilo_raster::{
-    Backend, Cutoff, Filter, Image, MaskImage, PatchMask, RenderOptions, render_backward, render_mixture,
+    ANY_BIT, Backend, Cutoff, Filter, Image, MaskImage, PatchMask, RenderOptions, mask_admits, render_backward,
+    render_mixture,
 };
 
 /// L = Σ g·I with I from the f32 rasteriser.
@@ -28,7 +29,7 @@ fn loss_f64(m: &Mixture, o: &RenderOptions, g: &Image) -> f64 {
             for i in 0..o.width {
                 let p = j as usize * o.width as usize + i as usize;
                 if let Some(mk) = &o.mask
-                    && mk.mask.ids[p] != mk.patch_ids[k]
+                    && !mask_admits(mk.mask.ids[p], mk.patch_ids[k])
                 {
                     continue;
                 }
@@ -164,6 +165,13 @@ fn finite_differences_pixel_filter_and_mask() {
     });
     check_fd(&m, &o, 3, 2e-5, 1e-4, true);
     check_fd(&m, &o, 3, 3e-3, 0.05, false);
+    // Bit-set ids: the left half admits bits 0b01, the right half 0b11; lobe 1 (bit 0b10) is cut
+    // at x = 0, lobes 0 and 2 (bit 0b01) are not.
+    let mut bits = o.clone();
+    let mk = bits.mask.as_mut().unwrap();
+    mk.mask.ids = (0..w * h).map(|p| if p % w >= w / 2 { 3 } else { 1 }).collect();
+    mk.patch_ids = vec![ANY_BIT | 1, ANY_BIT | 2, ANY_BIT | 1];
+    check_fd(&m, &bits, 4, 2e-5, 1e-4, true);
     // Masked-out lobes get zero gradient.
     let mut o2 = o.clone();
     o2.mask.as_mut().unwrap().patch_ids = vec![5, 5, 5];

@@ -10,7 +10,7 @@ use common::*;
 use gilo_core::Mixture;
 use gilo_raster::cpu::SimdLevel;
 use gilo_raster::render::{evaluate_direct, render_mixture_report};
-use gilo_raster::{Backend, Cutoff, Filter, MaskImage, PatchMask, RenderOptions, render_mixture};
+use gilo_raster::{ANY_BIT, Backend, Cutoff, Filter, MaskImage, PatchMask, RenderOptions, render_mixture};
 
 fn cpu_opts(w: u32, h: u32, domain: [f64; 4]) -> RenderOptions {
     let mut o = RenderOptions::new(w, h, domain);
@@ -131,6 +131,35 @@ fn mask_selects_patches_in_one_pass() {
         }
     }
     assert!((0..w as usize).all(|i| img.data[(5 * w as usize + i) * 2] == 0.0));
+    // Bit-set ids: a pixel holding bits 0b011 takes the lobes of bits 0b001 and 0b010, not 0b100;
+    // so the render is the sum of the admitted patches' plain renders.
+    let mut bits = o.clone();
+    let bmask: Vec<u32> = (0..w * h).map(|p| [0b011, 0b110, 0b111][((p % w) * 3 / w) as usize]).collect();
+    bits.mask = Some(PatchMask {
+        mask: MaskImage { width: w, height: h, ids: bmask.clone() },
+        patch_ids: ids.iter().map(|&k| ANY_BIT | (1 << k)).collect(),
+    });
+    let bimg = render_mixture(&m, &bits).unwrap();
+    let mut expected = vec![0.0f64; bimg.data.len()];
+    for patch in 0..3u32 {
+        let mut sub = Mixture::new(2, 2).unwrap();
+        for (k, l) in m.lobes().enumerate() {
+            if ids[k] == patch {
+                sub.push(l.weight, l.mean, l.cov).unwrap();
+            }
+        }
+        let part = render_mixture(&sub, &plain).unwrap();
+        for p in 0..(w * h) as usize {
+            if bmask[p] & (1 << patch) != 0 {
+                for c in 0..2 {
+                    expected[p * 2 + c] += part.data[p * 2 + c] as f64;
+                }
+            }
+        }
+    }
+    for (p, (a, b)) in bimg.data.iter().zip(&expected).enumerate() {
+        assert!((*a as f64 - b).abs() <= 1e-5 * b.abs().max(1.0), "bit mask, value {p}: {a} vs {b}");
+    }
     // Wrong sizes are errors.
     let mut bad = o.clone();
     bad.mask.as_mut().unwrap().patch_ids.pop();

@@ -7,7 +7,7 @@ mod common;
 use common::*;
 use gilo_core::Mixture;
 use gilo_raster::render::render_mixture_report;
-use gilo_raster::{Backend, Filter, Image, LobeGrads, MaskImage, PatchMask, RenderOptions, render_backward};
+use gilo_raster::{ANY_BIT, Backend, Filter, Image, LobeGrads, MaskImage, PatchMask, RenderOptions, render_backward};
 
 fn both(m: &Mixture, o: &RenderOptions) -> (Image, Image) {
     let mut o = o.clone();
@@ -70,6 +70,12 @@ fn mask_parity() {
     });
     let (g, c) = both(&m, &o);
     assert_parity(&g, &c, "mask");
+    // Bit-set ids (ANY_BIT): pixels hold sets of bits, lobes add where they share one.
+    let mk = o.mask.as_mut().unwrap();
+    mk.mask.ids = (0..w * h).map(|p| [0b111, 0b011, 0b101, 0][((p % w / 30 + p / w / 45) % 4) as usize]).collect();
+    mk.patch_ids = (0..m.len() as u32).map(|k| ANY_BIT | (1 << (k % 3))).collect();
+    let (g, c) = both(&m, &o);
+    assert_parity(&g, &c, "bit mask");
 }
 
 #[test]
@@ -111,8 +117,12 @@ fn backward_parity_and_2d_dispatch() {
         if masked {
             o.mask = Some(PatchMask {
                 mask: MaskImage { width: w, height: h, ids: (0..w * h).map(|p| u32::from(p % w > w / 3)).collect() },
-                patch_ids: (0..m.len() as u32).map(|k| k % 2).collect(),
+                patch_ids: (0..m.len() as u32).map(|k| if c == 4 { ANY_BIT | (1 + k % 2) } else { k % 2 }).collect(),
             });
+            if c == 4 {
+                // Bit-set ids: pixel bits 0b01 on the left third, 0b11 elsewhere.
+                o.mask.as_mut().unwrap().mask.ids = (0..w * h).map(|p| if p % w > w / 3 { 3 } else { 1 }).collect();
+            }
         }
         let dl = Image::from_data(w, h, c, (0..(w * h) as usize * c).map(|_| rng.uniform(-1.0, 1.0) as f32).collect())
             .unwrap();

@@ -18,7 +18,7 @@ impl DomainRun<'_> {
         let size = self.config.size;
         let (mut rows, mut out, mut images) = (Vec::new(), Vec::new(), Vec::new());
         let solver = self.solver(size, &SolveSettings::exact(Backend::Cpu))?;
-        for (k, f) in Harmonic::ALL.into_iter().enumerate().filter(|(_, f)| *f != Harmonic::One) {
+        for (k, f) in Harmonic::on(&self.domain).into_iter().enumerate().filter(|(_, f)| *f != Harmonic::One) {
             let start = std::time::Instant::now();
             let c = harmonic::check(&solver, f, SAMPLES, INSET)?;
             let seconds = start.elapsed().as_secs_f64();

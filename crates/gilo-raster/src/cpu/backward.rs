@@ -2,6 +2,7 @@
 //! of `shaders/backward.wgsl`. Each lobe's sums are accumulated in f64 in a fixed pixel order.
 
 use crate::lobe::{RasterLobe, pixel_weight_grad};
+use crate::options::mask_admits;
 use crate::tiles::{TILE, TileGrid, for_each_tile, row_may_hit};
 use bytemuck::{Pod, Zeroable};
 use rayon::prelude::*;
@@ -52,7 +53,7 @@ pub fn lobe_backward(l: &RasterLobe, grid: &TileGrid, channels: usize, mask: Opt
             for x in ox..(ox + TILE).min(grid.width) {
                 let p = y as usize * w + x as usize;
                 if let Some(m) = mask
-                    && m[p] != l.id
+                    && !mask_admits(m[p], l.id)
                 {
                     continue;
                 }

@@ -8,6 +8,7 @@
 use super::bin::Bins;
 use super::simd::SimdLevel;
 use crate::lobe::{RasterLobe, pixel_weight};
+use crate::options::mask_admits;
 use crate::tiles::{TILE, TileGrid, row_may_hit};
 use rayon::prelude::*;
 
@@ -48,7 +49,7 @@ fn tile_kernel<const C: usize, const MASK: bool>(
             let mut e = [0.0f32; T];
             for i in 0..T {
                 let v = pixel_weight(l, dx[i], dy);
-                e[i] = if MASK && mask[r][i] != l.id { 0.0 } else { v };
+                e[i] = if MASK && !mask_admits(mask[r][i], l.id) { 0.0 } else { v };
             }
             for c in 0..C {
                 let w = l.w[c];
@@ -177,7 +178,7 @@ fn gather_c<const C: usize, const MASK: bool>(
 
 /// Gather stage: adds every binned lobe into `image` (interleaved W×H×C, C = `channels` in
 /// 1..=4), where the pixel value is `Σ_k w_k G_k(p)` and, with a `mask` (W×H ids), a lobe adds
-/// only where `mask == id`. Returns the number of Gaussian-pixel evaluations.
+/// only where the mask admits it ([`mask_admits`]). Returns the number of Gaussian-pixel evaluations.
 pub fn gather(
     level: SimdLevel,
     lobes: &[RasterLobe],
