@@ -10,7 +10,7 @@ use common::*;
 use gilo_core::Mixture;
 use gilo_raster::cpu::SimdLevel;
 use gilo_raster::render::{evaluate_direct, render_mixture_report};
-use gilo_raster::{ANY_BIT, Backend, Cutoff, Filter, MaskImage, PatchMask, RenderOptions, render_mixture};
+use gilo_raster::{ANY_BIT, Backend, Cutoff, Filter, Image, MaskImage, PatchMask, RenderOptions, render_mixture};
 
 fn cpu_opts(w: u32, h: u32, domain: [f64; 4]) -> RenderOptions {
     let mut o = RenderOptions::new(w, h, domain);
@@ -100,6 +100,15 @@ fn bit_identical_across_runs_levels_and_chunking() {
     assert!(a.data.iter().zip(&d.data).all(|(x, y)| x.to_bits() == y.to_bits()));
 }
 
+/// The lobes of `m` whose id is `patch`, rendered alone without a mask.
+fn render_patch(m: &Mixture, ids: &[u32], patch: u32, plain: &RenderOptions) -> Image {
+    let mut sub = Mixture::new(m.dim(), m.channels()).unwrap();
+    for (l, _) in m.lobes().zip(ids).filter(|(_, id)| **id == patch) {
+        sub.push(l.weight, l.mean, l.cov).unwrap();
+    }
+    render_mixture(&sub, plain).unwrap()
+}
+
 #[test]
 fn mask_selects_patches_in_one_pass() {
     let domain = [0.0, 0.0, 1.0, 1.0];
@@ -114,13 +123,7 @@ fn mask_selects_patches_in_one_pass() {
     // Reference: render each patch alone, without a mask, and pick by the mask.
     let plain = cpu_opts(w, h, domain);
     for patch in 0..3u32 {
-        let mut sub = Mixture::new(2, 2).unwrap();
-        for (k, l) in m.lobes().enumerate() {
-            if ids[k] == patch {
-                sub.push(l.weight, l.mean, l.cov).unwrap();
-            }
-        }
-        let part = render_mixture(&sub, &plain).unwrap();
+        let part = render_patch(&m, &ids, patch, &plain);
         for p in 0..(w * h) as usize {
             if mask[p] == patch {
                 for c in 0..2 {
@@ -142,13 +145,7 @@ fn mask_selects_patches_in_one_pass() {
     let bimg = render_mixture(&m, &bits).unwrap();
     let mut expected = vec![0.0f64; bimg.data.len()];
     for patch in 0..3u32 {
-        let mut sub = Mixture::new(2, 2).unwrap();
-        for (k, l) in m.lobes().enumerate() {
-            if ids[k] == patch {
-                sub.push(l.weight, l.mean, l.cov).unwrap();
-            }
-        }
-        let part = render_mixture(&sub, &plain).unwrap();
+        let part = render_patch(&m, &ids, patch, &plain);
         for p in 0..(w * h) as usize {
             if bmask[p] & (1 << patch) != 0 {
                 for c in 0..2 {
