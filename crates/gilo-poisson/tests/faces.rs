@@ -144,3 +144,30 @@ fn a_kernel_fit_on_a_slit_renders_through_the_cut_and_records_its_band() {
         }
     }
 }
+
+/// A JSON domain with two slits gets four faces with four bits, each slit's pixels clearing only
+/// its own opposite face.
+#[test]
+fn two_slits_get_their_own_faces() {
+    let d = Domain::from_json_str(
+        r#"{"curves": [{"points": [[-1,-1],[1,-1],[1,1],[-1,1]], "closed": true},
+                       {"points": [[-0.6,-0.4],[0.6,-0.4]]}, {"points": [[-0.6,0.4],[0.6,0.4]]}]}"#,
+    )
+    .unwrap();
+    let faces = FaceBands::new(&d, BAND).unwrap().unwrap();
+    let ids: Vec<u32> = [[0.0, -0.39], [0.0, -0.41], [0.0, 0.41], [0.0, 0.39]]
+        .iter()
+        .map(|&p| faces.lobe_id(d.closest_point(p).z))
+        .collect();
+    assert_eq!(ids, vec![ANY_BIT | 2, ANY_BIT | 4, ANY_BIT | 8, ANY_BIT | 16]);
+    let frame = d.grid(100, 100).unwrap();
+    let interior = d.interior(&frame);
+    let pixels = faces.pixel_ids(&d, &frame, &interior);
+    let at = |x: f64, y: f64| pixels[((y + 1.0) / 0.02) as usize * 100 + ((x + 1.0) / 0.02) as usize];
+    // Just above the lower slit (its left face, walked left to right) and just below the upper.
+    assert_eq!(at(0.01, -0.37), ALL_BITS & !4);
+    assert_eq!(at(0.01, -0.43), ALL_BITS & !2);
+    assert_eq!(at(0.01, 0.43), ALL_BITS & !16);
+    assert_eq!(at(0.01, 0.37), ALL_BITS & !8);
+    assert_eq!(at(0.01, 0.0), ALL_BITS);
+}
