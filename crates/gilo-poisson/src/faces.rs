@@ -26,6 +26,7 @@ use gilo_core::{GiloError, Mixture, Result};
 use gilo_fit::slicer::LobeMask;
 use gilo_image::Frame;
 use gilo_raster::ANY_BIT;
+use std::borrow::Cow;
 
 /// The band's width in the kernel's reference pixels: wide enough to hide lobes of about a
 /// pixel's σ that straddle the slit.
@@ -151,10 +152,14 @@ pub fn pixel_ids(faces: Option<&FaceBands>, domain: &Domain, frame: &Frame, inte
 
 /// The lobes of kernel `m` grouped by [`FaceBands::lobe_id`] of their mean on `axis` (z), in
 /// increasing id order, empty groups left out; all of them as one [`PLAIN_LOBE`] group without
-/// faces.
-pub fn split_by_face(m: &Mixture, faces: Option<&FaceBands>, axis: usize) -> Result<Vec<(u32, Mixture)>> {
+/// faces (borrowed, not copied).
+pub fn split_by_face<'m>(
+    m: &'m Mixture,
+    faces: Option<&FaceBands>,
+    axis: usize,
+) -> Result<Vec<(u32, Cow<'m, Mixture>)>> {
     let Some(faces) = faces else {
-        return Ok(vec![(PLAIN_LOBE, m.clone())]);
+        return Ok(vec![(PLAIN_LOBE, Cow::Borrowed(m))]);
     };
     let mut groups = std::collections::BTreeMap::new();
     for lobe in m.lobes() {
@@ -169,5 +174,5 @@ pub fn split_by_face(m: &Mixture, faces: Option<&FaceBands>, axis: usize) -> Res
         };
         group.push(lobe.weight, lobe.mean, lobe.cov)?;
     }
-    Ok(groups.into_iter().collect())
+    Ok(groups.into_iter().map(|(id, g)| (id, Cow::Owned(g))).collect())
 }

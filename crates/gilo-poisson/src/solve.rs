@@ -1,7 +1,7 @@
 //! The runtime solve (the paper's Fig. 8): boundary values as a 1D mixture, the kernel applied in
-//! closed form with culling (MATH.md §2), the output mixture splatted with the interior mask
-//! (each slit's faces cut apart, [`crate::faces`])
-//! (under the rasteriser's error budget), and the image divided by the kernel's unit response
+//! closed form with culling (MATH.md §2), the output mixture splatted with the interior mask and
+//! each slit's faces cut apart ([`crate::faces`]) under the rasteriser's error budget, and the
+//! image divided by the kernel's unit response
 //! ([`Solver`]).
 
 use crate::boundary::{SpanValues, fit_samples_adaptive, split_by_span};
