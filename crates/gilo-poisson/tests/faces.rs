@@ -107,7 +107,8 @@ fn a_solve_cuts_a_face_lobe_at_the_slit_only_with_the_kernel_band() {
     assert_eq!(value_at(&cut.image, above), value_at(&plain.image, above));
     assert!(value_at(&plain.image, below) > 0.1, "without the band the lobe spills across");
     // A kernel without slits, or without the key, is one plain group.
-    let groups = split_by_face(&straddling_kernel(None), None, 2).unwrap();
+    let plain_kernel = straddling_kernel(None);
+    let groups = split_by_face(&plain_kernel, None, 2).unwrap();
     assert_eq!(groups.len(), 1);
     assert_eq!(groups[0].0, PLAIN_LOBE);
     let bad = {
