@@ -67,7 +67,7 @@ fn lobes_take_their_face_and_pixels_lose_the_far_face() {
     assert_eq!(id_at([MIDDLE[0], MIDDLE[1] - 0.03]), ALL_BITS & !2, "below the slit");
     assert_eq!(id_at([MIDDLE[0], MIDDLE[1] + 0.2]), ALL_BITS, "beyond the band");
     assert_eq!(id_at([0.62, 0.21]), ALL_BITS, "by the tip");
-    assert!(ids.iter().zip(&interior).all(|(&id, &inside)| (id == 0) == !inside));
+    assert!(ids.iter().zip(&interior).all(|(&id, &inside)| (id == 0) != inside));
 }
 
 /// One wide lobe centred on the slit's middle, with z on its upper face.
