@@ -47,9 +47,9 @@ fn demo_page_references_images_and_plots_that_parse() {
 
     let images = sources(&html);
     // Five images per case, three cases per domain, two domains; three harmonic error maps per
-    // domain, four domains; three PRT lightmaps; the spectral swatches, and the spectral render
-    // (reference, HWSS, FWD).
-    assert_eq!(images.len(), 5 * 3 * 2 + 3 * 4 + 3 + 1 + 3, "{images:?}");
+    // domain, four domains, and the slit angle's on the open curve; three PRT lightmaps; the
+    // spectral swatches, and the spectral render (reference, HWSS, FWD).
+    assert_eq!(images.len(), 5 * 3 * 2 + 3 * 4 + 1 + 3 + 1 + 3, "{images:?}");
     for src in &images {
         let image = gilo_image::Image::read(&d.join(src)).unwrap_or_else(|e| panic!("{src}: {e}"));
         assert!(image.width > 0 && image.height > 0 && image.data.iter().all(|v| v.is_finite()), "{src}");
@@ -77,10 +77,13 @@ fn demo_page_references_images_and_plots_that_parse() {
     }
     for domain in ["disk", "star", "occluder", "open-curve"] {
         let rows = report["poisson"]["harmonic"][domain].as_array().unwrap();
-        assert_eq!(rows.len(), 3, "{domain}");
+        assert_eq!(rows.len(), if domain == "open-curve" { 4 } else { 3 }, "{domain}");
         for row in rows {
+            // The slit angle winds through every value at the slit's tips, so its worst pixel
+            // may reach the whole range there.
+            let worst_bound = if row["function"] == "slit angle/2π" { 1.5 } else { 1.0 };
             assert!(
-                row["rel_l2"].as_f64().unwrap() < 0.3 && row["worst_pixel"].as_f64().unwrap() < 1.0,
+                row["rel_l2"].as_f64().unwrap() < 0.3 && row["worst_pixel"].as_f64().unwrap() < worst_bound,
                 "{domain}: {row}"
             );
         }
