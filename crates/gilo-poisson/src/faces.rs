@@ -90,9 +90,9 @@ impl FaceBands {
         match kernel.meta.get(FACE_BAND_KEY) {
             None => Ok(None),
             Some(v) => {
-                let band = v.as_f64().ok_or_else(|| {
-                    GiloError::Format(format!("the kernel's \"{FACE_BAND_KEY}\" is not a number: {v}"))
-                })?;
+                let bad =
+                    || GiloError::Format(format!("the kernel's \"{FACE_BAND_KEY}\" is not a positive number: {v}"));
+                let band = v.as_f64().filter(|b| b.is_finite() && *b > 0.0).ok_or_else(bad)?;
                 Self::new(domain, band)
             }
         }

@@ -198,5 +198,7 @@ pub fn kernel_domain(kernel: &Mixture) -> Result<crate::domain::Domain> {
             ));
         }
     }
+    // A bad face band is the file's fault too: refuse it with the domain.
+    FaceBands::of_kernel(kernel, &domain)?;
     Ok(domain)
 }

@@ -111,12 +111,15 @@ fn a_solve_cuts_a_face_lobe_at_the_slit_only_with_the_kernel_band() {
     let groups = split_by_face(&plain_kernel, None, 2).unwrap();
     assert_eq!(groups.len(), 1);
     assert_eq!(groups[0].0, PLAIN_LOBE);
-    let bad = {
-        let mut k = straddling_kernel(None);
-        k.meta.insert(FACE_BAND_KEY.into(), json!("wide"));
-        k
-    };
-    assert!(Solver::new(&bad, &d, (w, h), &settings).is_err());
+    for value in [json!("wide"), json!(-1.0), json!(0.0)] {
+        let mut bad = straddling_kernel(None);
+        bad.meta.insert(FACE_BAND_KEY.into(), value.clone());
+        assert!(Solver::new(&bad, &d, (w, h), &settings).is_err(), "{value}");
+        // The kernel's own metadata check refuses it too, so the CLI names the file.
+        bad.meta.insert("domain".into(), json!(d.to_json()));
+        let err = gilo_poisson::kernel::kernel_domain(&bad).unwrap_err().to_string();
+        assert!(err.contains(FACE_BAND_KEY), "{value}: {err}");
+    }
 }
 
 /// The fit renders through the cut on a domain with a slit, and the kernel it makes carries the
