@@ -181,6 +181,10 @@ pub struct SolveArgs {
     /// constants exact (see `gilo_poisson::solve::Solver`).
     #[arg(long)]
     no_normalise: bool,
+    /// Leave the boundary layer as the kernel gives it: skip the interpolation along the normal
+    /// within a reference pixel of the boundary (see `gilo_poisson::layer`).
+    #[arg(long)]
+    no_boundary_layer: bool,
     /// Where the rasteriser runs.
     #[arg(long, value_enum, default_value_t = Backend::default())]
     backend: Backend,
@@ -214,6 +218,10 @@ pub struct CheckArgs {
     /// Check the unnormalised kernel (no division by its unit response K[1]).
     #[arg(long)]
     no_normalise: bool,
+    /// Leave the boundary layer as the kernel gives it: skip the interpolation along the normal
+    /// within a reference pixel of the boundary (see `gilo_poisson::layer`).
+    #[arg(long)]
+    no_boundary_layer: bool,
 }
 
 /// `gilo poisson check`: one JSON line per harmonic function and size, with the relative L2 and
@@ -222,9 +230,13 @@ fn check(a: CheckArgs) -> Result<(), GiloError> {
     let kernel = read_mixture(&a.kernel)?;
     let domain = kernel_domain(&kernel).map_err(|e| e.in_file(&a.kernel))?;
     let sizes: Vec<(u32, u32)> = a.sizes.split(',').map(parse_size).collect::<Result<_, _>>()?;
-    let settings = SolveSettings { normalise: !a.no_normalise, ..SolveSettings::exact(a.backend) };
+    let settings = SolveSettings {
+        normalise: !a.no_normalise,
+        boundary_layer: !a.no_boundary_layer,
+        ..SolveSettings::exact(a.backend)
+    };
     // f ≡ 1 is exact by construction once normalised, so it checks the kernel's own unit response.
-    let raw = SolveSettings { normalise: false, ..settings };
+    let raw = SolveSettings { normalise: false, boundary_layer: false, ..settings };
     let solvers = sizes
         .iter()
         .map(|&size| Ok((Solver::new(&kernel, &domain, size, &settings)?, Solver::new(&kernel, &domain, size, &raw)?)))
@@ -397,16 +409,18 @@ pub fn run(cmd: PoissonCommand) -> Result<(), GiloError> {
                 budget: (a.budget != 0.0).then_some(a.budget),
                 backend: a.backend,
                 normalise: !a.no_normalise,
+                boundary_layer: !a.no_boundary_layer,
             };
             let solver = Solver::new(&kernel, &domain, parse_size(&a.size)?, &settings)?;
             let s = solver.solve(&g)?;
             write_with_preview(&s.image, &a.output)?;
             let unit_seconds = solver.unit_response().map(|(_, t)| t);
+            let layer = solver.boundary_layer().map(|l| json!({"pixels": l.len(), "left_as_solved": l.skipped()}));
             println!(
                 "{}",
                 json!({"output_lobes": s.output.len(), "cull": s.stats.to_json(&settings.cull), "budget": settings.budget,
                        "seconds_apply": s.seconds.0, "seconds_splat": s.seconds.1,
-                       "seconds_unit_response_once": unit_seconds})
+                       "seconds_unit_response_once": unit_seconds, "boundary_layer": layer})
             );
         }
         PoissonCommand::Wos(a) => {

@@ -92,13 +92,17 @@ fn every_poisson_subcommand_runs_end_to_end() {
         (0..64).map(|k| format!("{},{}\n", k as f64 / 64.0, (k as f64 / 10.0).sin())).collect::<String>(),
     )
     .unwrap();
-    for (b, extra) in [(&boundary, None), (&csv, Some(["--cull-mass", "1e-6"]))] {
+    for (b, extra) in [(&boundary, &[][..]), (&csv, &["--cull-mass", "1e-6"][..]), (&csv, &["--no-boundary-layer"][..])]
+    {
         let out = path(&d, "u.exr");
         let mut args = vec!["poisson", "solve", "--kernel", &kernel, "--boundary", b, "--size", "32x32", "-o", &out];
-        args.extend(extra.iter().flatten());
+        args.extend(extra);
         let s = json(&gilo(&args));
         assert!(s["output_lobes"].as_u64().unwrap() > 0);
         assert!(Path::new(&out).exists() && d.join("u.png").exists());
+        // The fitted kernel records its reference grid, so its solves have a boundary layer.
+        let layer = s["boundary_layer"]["pixels"].as_u64();
+        assert_eq!(layer.is_some_and(|n| n > 0), !extra.contains(&"--no-boundary-layer"), "{s}");
     }
     let wos = path(&d, "wos.exr");
     let w = run("poisson wos --domain disk --size 24x24 --walks 16 --boundary", &[&boundary, "-o", &wos]);
@@ -202,10 +206,11 @@ fn shipped_disk_kernel_meets_the_two_percent_target() {
 }
 
 /// The open curve's bounds on the slit angle over 2π (inset, interior), which jumps by 1 across
-/// the slit: measured 3.2% and 6.0% with the faces cut (3000 lobes; 3.3% and 6.4% with 1200),
-/// where the kernel fitted uncut read 3.2% and 10.4% (its error a line along the whole slit).
-/// What remains sits at the two tips, where the function winds through every value.
-const SLIT_ANGLE_BOUNDS: (f64, f64) = (0.036, 0.065);
+/// the slit: measured 3.2% and 3.7% with the faces cut and the boundary layer (3000 lobes; 6.0%
+/// over the interior without the layer, 6.4% with 1200 lobes), where the kernel fitted uncut read
+/// 3.2% and 10.4% (its error a line along the whole slit). What remains sits at the two tips,
+/// where the function winds through every value.
+const SLIT_ANGLE_BOUNDS: (f64, f64) = (0.036, 0.045);
 
 /// The shipped kernels against exact harmonic solutions (no Monte Carlo noise), at 128².
 ///
@@ -234,7 +239,15 @@ fn shipped_kernels_against_exact_harmonic_solutions() {
         let domain = Domain::builtin(name).unwrap();
         let settings = SolveSettings::exact(Backend::Cpu);
         let normalised = Solver::new(&kernel, &domain, (128, 128), &settings).unwrap();
-        let raw = Solver::new(&kernel, &domain, (128, 128), &SolveSettings { normalise: false, ..settings }).unwrap();
+        let raw = Solver::new(
+            &kernel,
+            &domain,
+            (128, 128),
+            &SolveSettings { normalise: false, boundary_layer: false, ..settings },
+        )
+        .unwrap();
+        let no_layer =
+            Solver::new(&kernel, &domain, (128, 128), &SolveSettings { boundary_layer: false, ..settings }).unwrap();
         for f in Harmonic::on(&domain) {
             let unit = f == Harmonic::One;
             let c = harmonic::check(if unit { &raw } else { &normalised }, f, 1024, 0.05).unwrap();
@@ -255,6 +268,12 @@ fn shipped_kernels_against_exact_harmonic_solutions() {
             };
             assert!(c.inset.rel_l2 <= inset_bound, "{name} {}: {} beyond the inset", f.name(), c.inset.rel_l2);
             assert!(c.all.rel_l2 <= all_bound, "{name} {}: {} over the interior", f.name(), c.all.rel_l2);
+            if !unit {
+                // The boundary layer must lower the error over the interior (it leaves the inset
+                // alone): measured 3–40% lower on every kernel and function.
+                let plain = harmonic::check(&no_layer, f, 1024, 0.05).unwrap().all.rel_l2;
+                assert!(c.all.rel_l2 < plain, "{name} {}: {} with the layer, {plain} without", f.name(), c.all.rel_l2);
+            }
         }
     }
 }

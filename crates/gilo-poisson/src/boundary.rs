@@ -187,6 +187,11 @@ impl SpanValues {
         total
     }
 
+    /// The same values read fast at many points ([`BinnedValues`]).
+    pub fn binned(&self) -> BinnedValues {
+        BinnedValues::new(self)
+    }
+
     /// The input of span `c` for the kernel lobes `kernel` of that span (an `(x | z)` kernel,
     /// z last): its lobes and, on a closed span, the copies at `z ± p_c` that meet some lobe of
     /// `kernel` within [`Z_OVERLAP_CUTOFF`] (the reach is the kernel's too: a kernel lobe broad
@@ -275,4 +280,75 @@ pub fn narrow_spike_cases() -> Result<Vec<(&'static str, Mixture)>> {
         .into_iter()
         .map(|(name, z, s)| Ok((name, lobes_1d(&[(0.05, z, s)])?)))
         .collect()
+}
+
+/// Bins of [`BinnedValues`] over `[0, 1)`.
+const VALUE_BINS: usize = 4096;
+
+/// A lobe of g is read within this many σ of its mean: beyond, its density is below
+/// `e^{−18} ≈ 1.5·10⁻⁸` of its peak.
+const VALUE_REACH_SIGMAS: f64 = 6.0;
+
+/// One lobe (or copy) of g as [`BinnedValues`] reads it: `scale · exp(−(z − mean)² · inv_two_var)`.
+#[derive(Debug, Clone, Copy)]
+struct BinnedLobe {
+    span: u32,
+    mean: f64,
+    inv_two_var: f64,
+    scale: f64,
+}
+
+/// [`SpanValues`] for many reads: each lobe and copy is listed in the z bins its 6σ reach
+/// overlaps within its span, so a read sums only the lobes that reach it. It agrees with
+/// [`SpanValues::eval`] to `1.5·10⁻⁸` of the peak of each lobe left out. The boundary layer reads
+/// g once per layer pixel (48,000 reads for a 1024² solve of the star), where the full sum over a
+/// 500-lobe g and its copies costs more than the layer's interpolation.
+#[derive(Debug, Clone)]
+pub struct BinnedValues {
+    spans: Vec<ZSpan>,
+    bins: Vec<Vec<BinnedLobe>>,
+}
+
+impl BinnedValues {
+    fn new(values: &SpanValues) -> Self {
+        let mut bins = vec![Vec::new(); VALUE_BINS];
+        let n = VALUE_BINS as f64;
+        for (c, (span, part)) in values.spans.iter().zip(&values.parts).enumerate() {
+            for sh in span.shifts() {
+                for lobe in part.lobes() {
+                    let var = lobe.cov[0];
+                    let mean = lobe.mean[0] + sh;
+                    let reach = VALUE_REACH_SIGMAS * var.sqrt();
+                    let (lo, hi) = ((mean - reach).max(span.lo), (mean + reach).min(span.hi));
+                    if lo >= hi {
+                        continue;
+                    }
+                    let entry = BinnedLobe {
+                        span: c as u32,
+                        mean,
+                        inv_two_var: 0.5 / var,
+                        scale: lobe.weight[0] / (std::f64::consts::TAU * var).sqrt(),
+                    };
+                    let (b0, b1) =
+                        (((lo * n).floor() as usize).min(VALUE_BINS - 1), ((hi * n).ceil() as usize).min(VALUE_BINS));
+                    for bin in &mut bins[b0..b1.max(b0 + 1)] {
+                        bin.push(entry);
+                    }
+                }
+            }
+        }
+        Self { spans: values.spans.clone(), bins }
+    }
+
+    /// `g(z)` from the lobes that reach `z` (type docs).
+    pub fn eval(&self, z: f64) -> f64 {
+        let c = span_of(&self.spans, z) as u32;
+        let z = z.rem_euclid(1.0);
+        let bin = ((z * VALUE_BINS as f64) as usize).min(VALUE_BINS - 1);
+        self.bins[bin]
+            .iter()
+            .filter(|l| l.span == c)
+            .map(|l| l.scale * (-(z - l.mean).powi(2) * l.inv_two_var).exp())
+            .sum()
+    }
 }

@@ -16,7 +16,8 @@
 //! * [`boundary`], [`kernel`], [`solve`]: boundary values as 1D mixtures, the 3D kernel fit, and
 //!   the closed-form solve with culling and the interior mask; [`inverse`]: boundary values from a
 //!   target solution, through the differentiable solve; [`faces`]: the cut of each slit's
-//!   faces in the splat; [`harmonic`]: exact solutions on any
+//!   faces in the splat; [`layer`]: the boundary layer, interpolated along the normal between g and
+//!   the solve further in; [`harmonic`]: exact solutions on any
 //!   domain for checking kernels; [`target`]: the kernel fit in rounds until it meets an error
 //!   target on those unseen solutions, or the reference's noise forbids it; [`demo`]: the experiment of
 //!   `gilo poisson demo` and of the Poisson section of `gilo demo`.
@@ -31,6 +32,7 @@ pub mod faces;
 pub mod harmonic;
 pub mod inverse;
 pub mod kernel;
+pub mod layer;
 pub mod reference;
 mod shapes;
 pub mod solve;

@@ -1,12 +1,13 @@
 //! The runtime solve (the paper's Fig. 8): boundary values as a 1D mixture, the kernel applied in
 //! closed form with culling (MATH.md §2), the output mixture splatted with the interior mask and
-//! each slit's faces cut apart ([`crate::faces`]) under the rasteriser's error budget, and the
-//! image divided by the kernel's unit response
-//! ([`Solver`]).
+//! each slit's faces cut apart ([`crate::faces`]) under the rasteriser's error budget, the
+//! image divided by the kernel's unit response ([`Solver`]), and its boundary layer
+//! interpolated along the normal ([`crate::layer`]).
 
 use crate::boundary::{SpanValues, fit_samples_adaptive, split_by_span};
 use crate::domain::Domain;
 use crate::faces::{FaceBands, pixel_ids, split_by_face};
+use crate::layer::BoundaryLayer;
 use gilo_core::{CullPolicy, CullStats, GiloError, Mixture, Result, ops};
 use gilo_image::{Image, MaskImage};
 use gilo_raster::render::{Backend, PatchMask, RenderOptions, render_mixture};
@@ -15,9 +16,10 @@ use std::time::Instant;
 /// A solve's image and its measurements.
 #[derive(Debug, Clone)]
 pub struct Solution {
-    /// u over the domain's bounding box (0 outside the domain).
+    /// u over the domain's bounding box (0 outside the domain), normalised and with the boundary
+    /// layer as the settings ask.
     pub image: Image,
-    /// The 2D output mixture.
+    /// The 2D output mixture `K[g]` (neither normalised nor layered: both act on the image).
     pub output: Mixture,
     /// The splat id of each output lobe (its kernel lobe's face of a slit, [`crate::faces`]):
     /// a re-render of `output` must use them, with the solve's pixel ids, to keep the cut.
@@ -48,19 +50,23 @@ pub struct SolveSettings {
     pub backend: Backend,
     /// Divide by the kernel's unit response so constants are reproduced exactly ([`Solver`]).
     pub normalise: bool,
+    /// Interpolate u along the normal within a reference pixel of the boundary, between its
+    /// boundary value and the kernel's solution further in ([`crate::layer`]).
+    pub boundary_layer: bool,
 }
 
 impl Default for SolveSettings {
-    /// No culling, no budget, normalised, the default backend.
+    /// No culling, no budget, normalised with the boundary layer, the default backend.
     fn default() -> Self {
         Self::exact(Backend::default())
     }
 }
 
 impl SolveSettings {
-    /// No culling and no budget, normalised: the most accurate solve of the kernel.
+    /// No culling and no budget, normalised, with the boundary layer: the most accurate solve
+    /// of the kernel.
     pub fn exact(backend: Backend) -> Self {
-        Self { cull: CullPolicy::NONE, budget: None, backend, normalise: true }
+        Self { cull: CullPolicy::NONE, budget: None, backend, normalise: true, boundary_layer: true }
     }
 
     /// Rejects bad culling thresholds and budgets outside (0, 1).
@@ -131,6 +137,8 @@ pub struct Solver<'a> {
     faces: Option<FaceBands>,
     /// The splat's pixel ids: the interior and the faces' bands.
     pixel_ids: Vec<u32>,
+    /// The boundary layer, when the settings ask for it and the kernel records its reference.
+    layer: Option<BoundaryLayer>,
 }
 
 impl<'a> Solver<'a> {
@@ -146,7 +154,10 @@ impl<'a> Solver<'a> {
         let interior = domain.interior(&frame);
         let faces = FaceBands::of_kernel(kernel, domain)?;
         let pixel_ids = pixel_ids(faces.as_ref(), domain, &frame, &interior);
-        let mut solver = Self { kernel, domain, size, settings: *settings, unit: None, interior, faces, pixel_ids };
+        let layer =
+            if settings.boundary_layer { BoundaryLayer::of_kernel(kernel, domain, &frame, &interior) } else { None };
+        let mut solver =
+            Self { kernel, domain, size, settings: *settings, unit: None, interior, faces, pixel_ids, layer };
         if settings.normalise {
             let start = Instant::now();
             let unit = solver.splat(&unit_values(domain)?)?.image;
@@ -185,15 +196,25 @@ impl<'a> Solver<'a> {
     /// `g` on that span, with their copies at `z ± p_c` on a closed span
     /// ([`SpanValues::input_for`]); then splatted and, when normalising, divided by the unit
     /// response. The output holds every span's lobes (unnormalised), and the culling statistics
-    /// summed over the spans (also in its `meta.cull`).
+    /// summed over the spans (also in its `meta.cull`). Last, the boundary layer's pixels are
+    /// interpolated along the normal ([`crate::layer`]).
     pub fn solve(&self, g: &Mixture) -> Result<Solution> {
         let mut s = self.splat(g)?;
+        let start = Instant::now();
         if let Some((unit, _)) = &self.unit {
-            let start = Instant::now();
             normalise(&mut s.image, unit, &self.interior);
-            s.seconds.1 += start.elapsed().as_secs_f64();
         }
+        if let Some(layer) = &self.layer {
+            let values = SpanValues::new(g, &self.domain.z_spans())?.binned();
+            layer.apply(&mut s.image, &|z| values.eval(z));
+        }
+        s.seconds.1 += start.elapsed().as_secs_f64();
         Ok(s)
+    }
+
+    /// The boundary layer this solver corrects, if any ([`crate::layer`]).
+    pub fn boundary_layer(&self) -> Option<&BoundaryLayer> {
+        self.layer.as_ref()
     }
 
     /// [`Solver::solve`] without the normalisation: `K[g]` splatted.
@@ -233,7 +254,7 @@ impl<'a> Solver<'a> {
 /// The kernel's unit response `K[1]` on `domain` at `size` under `settings` (culling, budget,
 /// backend; never normalised): the divisor of a normalised solve ([`Solver`]).
 pub fn unit_response(kernel: &Mixture, domain: &Domain, size: (u32, u32), settings: &SolveSettings) -> Result<Image> {
-    let raw = SolveSettings { normalise: false, ..*settings };
+    let raw = SolveSettings { normalise: false, boundary_layer: false, ..*settings };
     Ok(Solver::new(kernel, domain, size, &raw)?.splat(&unit_values(domain)?)?.image)
 }
 

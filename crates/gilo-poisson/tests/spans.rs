@@ -143,3 +143,33 @@ fn a_kernel_of_another_z_convention_is_refused() {
     let err = gilo_poisson::kernel::kernel_domain(&kernel).unwrap_err().to_string();
     assert!(err.contains("refit"), "{err}");
 }
+
+/// The binned reader of boundary values agrees with the full sum on every span: two closed
+/// curves and a slit, lobes of σ from 0.002 to 0.2, some across a span's ends and its wrap.
+#[test]
+fn binned_boundary_values_agree_with_the_full_sum() {
+    let mut curves = holed_disk().curves().to_vec();
+    curves.push(Curve { points: vec![[-0.7, -0.2], [-0.4, -0.5]], closed: false });
+    let domain = Domain::new(curves).unwrap();
+    let spans = domain.z_spans();
+    assert_eq!(spans.len(), 3);
+    let mut g = gilo_core::Mixture::new(1, 1).unwrap();
+    for (k, span) in spans.iter().enumerate() {
+        for (j, (at, sigma)) in [(0.0, 0.002), (0.3, 0.02), (0.98, 0.05), (0.5, 0.2)].into_iter().enumerate() {
+            let w = if (k + j) % 2 == 0 { 1.0 } else { -0.4 };
+            g.push(&[w], &[span.lo + at * span.period()], &[sigma * sigma]).unwrap();
+        }
+    }
+    let full = SpanValues::new(&g, &spans).unwrap();
+    let binned = full.binned();
+    let n = 20_000;
+    let (mut worst, mut peak) = (0.0f64, 0.0f64);
+    for k in 0..n {
+        let z = (k as f64 + 0.37) / n as f64;
+        let (a, b) = (full.eval(z), binned.eval(z));
+        worst = worst.max((a - b).abs());
+        peak = peak.max(a.abs());
+    }
+    println!("binned values: worst difference {worst:.2e} of a peak {peak:.2}");
+    assert!(peak > 100.0 && worst <= 1e-6 * peak, "{worst} of {peak}");
+}

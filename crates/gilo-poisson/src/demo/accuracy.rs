@@ -30,6 +30,8 @@ pub struct CaseResult {
     pub case: String,
     /// Our relative L2 against the reference.
     pub rel_l2: f64,
+    /// The same without the boundary layer ([`crate::layer`]).
+    pub rel_l2_without_layer: f64,
     /// The reference's own relative noise (0 for the closed form).
     pub reference_noise: f64,
     /// Time of the reference, seconds.
@@ -73,6 +75,8 @@ impl DomainRun<'_> {
             let r = self.reference(&g, size, &mask)?;
             let (ours, t_ours) = median_seconds(5, || self.solve(&g, size, &SolveSettings::exact(Backend::Cpu)))?;
             let err = metrics::rel_l2(&ours.image, &r.image, Some(&mask))?;
+            let no_layer = SolveSettings { boundary_layer: false, ..SolveSettings::exact(Backend::Cpu) };
+            let err_without_layer = metrics::rel_l2(&self.solve(&g, size, &no_layer)?.image, &r.image, Some(&mask))?;
             let values = SpanValues::new(&g, &self.domain.z_spans())?;
             let f = |z: f64| values.eval(z);
             let (mut sweep, mut first) = (Vec::new(), None);
@@ -119,6 +123,7 @@ impl DomainRun<'_> {
             out.push(CaseResult {
                 case: case.to_string(),
                 rel_l2: err,
+                rel_l2_without_layer: err_without_layer,
                 reference_noise: r.noise,
                 reference_seconds: r.seconds,
                 solve_seconds: t_ours,
@@ -149,6 +154,8 @@ impl DomainRun<'_> {
                 vec![
                     c.case.clone(),
                     pct(c.rel_l2),
+                    pct((c.rel_l2.powi(2) - c.reference_noise.powi(2)).max(0.0).sqrt()),
+                    pct(c.rel_l2_without_layer),
                     pct(c.reference_noise),
                     format!("{:.2} ms", 1e3 * c.solve_seconds),
                     format!("{:.3} s / {}", c.wos[0].seconds, pct(c.wos[0].rel_l2)),
@@ -163,6 +170,8 @@ impl DomainRun<'_> {
             &[
                 "case",
                 "ours rel L2",
+                "ours net of the noise √(e² − n²)",
+                "ours without the boundary layer",
                 "reference noise",
                 "ours solve",
                 &wos_first,

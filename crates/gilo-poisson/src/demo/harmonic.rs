@@ -18,10 +18,13 @@ impl DomainRun<'_> {
         let size = self.config.size;
         let (mut rows, mut out, mut images) = (Vec::new(), Vec::new(), Vec::new());
         let solver = self.solver(size, &SolveSettings::exact(Backend::Cpu))?;
+        let no_layer =
+            self.solver(size, &SolveSettings { boundary_layer: false, ..SolveSettings::exact(Backend::Cpu) })?;
         for (k, f) in Harmonic::on(&self.domain).into_iter().enumerate().filter(|(_, f)| *f != Harmonic::One) {
             let start = std::time::Instant::now();
             let c = harmonic::check(&solver, f, SAMPLES, INSET)?;
             let seconds = start.elapsed().as_secs_f64();
+            let without_layer = harmonic::check(&no_layer, f, SAMPLES, INSET)?.all.rel_l2;
             let peak = f.exact_image(&self.domain, size, size)?.max_abs();
             let src = self.write_image(&c.error, &format!("harmonic_error_{k}.png"), [0.0, 0.1 * peak])?;
             images.push((format!("{}: |u − f|, 0 to 10% of max |f|", f.name()), src));
@@ -29,11 +32,13 @@ impl DomainRun<'_> {
                 f.name().to_string(),
                 pct(c.all.rel_l2),
                 pct(c.all.worst),
+                pct(without_layer),
                 pct(c.inset.rel_l2),
                 pct(c.inset.worst),
                 format!("{:+.2e}", c.rim_bias),
             ]);
             out.push(json!({"function": f.name(), "size": size, "rel_l2": c.all.rel_l2, "worst_pixel": c.all.worst,
+                "rel_l2_without_layer": without_layer,
                 "inset": INSET, "inset_rel_l2": c.inset.rel_l2, "inset_worst_pixel": c.inset.worst,
                 "rim_bias": c.rim_bias, "seconds": seconds}));
         }
@@ -44,7 +49,18 @@ impl DomainRun<'_> {
              is max |u − f| / max |f|; the inset columns leave out the pixels within {INSET} of the boundary, where \
              the kernel must approach a delta."
         ));
-        page.table(&["f", "rel L2", "worst pixel", "rel L2 (inset)", "worst (inset)", "rim bias"], &rows);
+        page.table(
+            &[
+                "f",
+                "rel L2",
+                "worst pixel",
+                "rel L2 without the boundary layer",
+                "rel L2 (inset)",
+                "worst (inset)",
+                "rim bias",
+            ],
+            &rows,
+        );
         let refs: Vec<(&str, &str)> = images.iter().map(|(a, b)| (a.as_str(), b.as_str())).collect();
         page.images(&refs);
         Ok(json!(out))

@@ -1,0 +1,193 @@
+//! The boundary layer of a solve: within about one reference pixel of the boundary, u is
+//! interpolated along the boundary's normal between its exact boundary value and the kernel's
+//! solution further in.
+//!
+//! # Why
+//! The harmonic measure `P(x, z)` narrows to a point as `x` reaches the boundary (its width is
+//! `x`'s distance `d`), so no kernel fitted on a grid resolves it within a reference pixel of the
+//! boundary. Measured on the star's shipped kernel at 128² against WoS at 16384 walks, the pixels
+//! within one pixel of the boundary (7% of the interior) held half the squared error of a wide
+//! lobe. Yet there u is known best of all: `u → g(z*)` as `d → 0`, with `z*` the closest
+//! boundary point, and u is smooth along the normal where g is smooth.
+//!
+//! # What
+//! For an interior pixel centre `x` closer than the layer's width `w` to the boundary, with
+//! closest point `p*` (boundary parameter `z*`) and `n = (x − p*)/d`, the solve's value is
+//! replaced by the quadratic through `(0, g(z*))`, `(t₁, u(p* + t₁n))` and
+//! `(t₂, u(p* + t₂n))` evaluated at `d`, with `t₁ = w + 1.5` output pixels and `t₂ = t₁ + 1`
+//! pixel (the probes' u is the image bilinearly interpolated). This is the normal interpolation
+//! of boundary-integral solvers' near-boundary evaluation (e.g. Ying, Biros and Zorin 2006),
+//! with the kernel's image as the far field. It stays linear in g, and the unit response is
+//! still reproduced (constants are exact: a constant's quadratic is the constant).
+//!
+//! A pixel is left as the kernel gives it when a probe's four bilinear taps are not all interior
+//! pixels outside the layer, or when a probe lies closer to some other part of the boundary than
+//! to `p*` (a thin arm, a corner), so the layer never reads a corrected value or the far side of
+//! a slit.
+//!
+//! `w` is one reference pixel of the kernel (its `provenance.reference` grid over the domain's
+//! bounding box), and at least half an output pixel.
+
+use crate::domain::Domain;
+use gilo_core::Mixture;
+use gilo_image::{Frame, Image};
+use rayon::prelude::*;
+
+/// Output pixels from the layer's edge to the first probe: the bilinear taps of a probe lie
+/// within √2 pixels of it, so every tap is outside the layer.
+const PROBE_MARGIN_PIXELS: f64 = 1.5;
+
+/// A probe may lie this much closer to another part of the boundary than its distance along
+/// the normal before the pixel is left uncorrected.
+const PROBE_CLEARANCE: f64 = 0.95;
+
+/// A pixel centre this close to the boundary (in pixels) is on it: its value is `g(z*)`.
+const ON_BOUNDARY: f64 = 1e-9;
+
+/// A closest point this close in z to a slit's tip is the tip itself.
+const TIP_Z: f64 = 1e-9;
+
+/// `(curve, z)` of both tips of every slit: its span's start (which is also its end) and middle,
+/// where its two faces meet.
+fn slit_tips(domain: &Domain) -> Vec<(usize, f64)> {
+    let spans = domain.z_spans();
+    let open = domain.curves().iter().zip(&spans).enumerate().filter(|(_, (curve, _))| !curve.closed);
+    open.flat_map(|(c, (_, span))| [(c, span.lo), (c, span.hi), (c, 0.5 * (span.lo + span.hi))]).collect()
+}
+
+/// One corrected pixel: `u[pixel] = weight_g · g(z) + Σ weight · image[tap]`.
+#[derive(Debug, Clone, Copy)]
+struct LayerPixel {
+    pixel: u32,
+    z: f64,
+    weight_g: f64,
+    taps: [(u32, f64); 8],
+}
+
+/// The layer of one solve size: which pixels it corrects and how (module docs).
+#[derive(Debug, Clone)]
+pub struct BoundaryLayer {
+    pixels: Vec<LayerPixel>,
+    /// Layer pixels left uncorrected (a probe too close to another part of the boundary, or a tap
+    /// outside the domain or in the layer).
+    skipped: usize,
+}
+
+impl BoundaryLayer {
+    /// The layer of width `width` (world units) over `frame`, for the `interior` pixels.
+    pub fn new(domain: &Domain, frame: &Frame, interior: &[bool], width: f64) -> Self {
+        let pixel = frame.pixel_size()[0].abs().max(frame.pixel_size()[1].abs());
+        let width = width.max(0.5 * pixel);
+        let (t1, t2) = (width + PROBE_MARGIN_PIXELS * pixel, width + (PROBE_MARGIN_PIXELS + 1.0) * pixel);
+        let reach = t2 + 2.0 * pixel;
+        let near: Vec<Option<crate::domain::BoundaryPoint>> = (0..frame.pixels())
+            .into_par_iter()
+            .map(|i| if interior[i] { domain.closest_point_if_within(frame.centre_of(i), reach) } else { None })
+            .collect();
+        let outside_layer = |i: usize| interior[i] && near[i].is_none_or(|b| b.distance >= width);
+        let tips = slit_tips(domain);
+        let layer_pixel = |i: usize, b: &crate::domain::BoundaryPoint| -> Option<LayerPixel> {
+            if tips.iter().any(|&(curve, z)| curve == b.curve && (b.z - z).abs() < TIP_Z) {
+                return None;
+            }
+            let d = b.distance;
+            if d <= ON_BOUNDARY * pixel {
+                return Some(LayerPixel { pixel: i as u32, z: b.z, weight_g: 1.0, taps: [(0, 0.0); 8] });
+            }
+            let x = frame.centre_of(i);
+            let n = [(x[0] - b.point[0]) / d, (x[1] - b.point[1]) / d];
+            let probe_taps = |t: f64| {
+                let p = [b.point[0] + t * n[0], b.point[1] + t * n[1]];
+                let clear = domain.closest_point_if_within(p, PROBE_CLEARANCE * t).is_none();
+                bilinear_taps(frame, p).filter(|taps| clear && taps.iter().all(|&(k, _)| outside_layer(k as usize)))
+            };
+            // The quadratic through two probes, else the line through the nearer one.
+            let (weight_g, probes) = match (probe_taps(t1)?, probe_taps(t2)) {
+                (a, Some(c)) => {
+                    let [l0, l1, l2] = lagrange_weights(d, [0.0, t1, t2]);
+                    (l0, [(a, l1), (c, l2)])
+                }
+                (a, None) => (1.0 - d / t1, [(a, d / t1), (a, 0.0)]),
+            };
+            let mut taps = [(0u32, 0.0f64); 8];
+            for (slot, (tap, w)) in taps.iter_mut().zip(probes.iter().flat_map(|(t, l)| t.map(|(k, w)| (k, l * w)))) {
+                *slot = (tap, w);
+            }
+            Some(LayerPixel { pixel: i as u32, z: b.z, weight_g, taps })
+        };
+        let in_layer: Vec<Option<LayerPixel>> = near
+            .par_iter()
+            .enumerate()
+            .filter_map(|(i, b)| b.filter(|b| b.distance < width).map(|b| layer_pixel(i, &b)))
+            .collect();
+        let skipped = in_layer.iter().filter(|p| p.is_none()).count();
+        let pixels = in_layer.into_iter().flatten().collect();
+        Self { pixels, skipped }
+    }
+
+    /// The layer of `kernel` on `domain` over `frame`: its width is one pixel of the kernel's
+    /// reference grid, or `None` when the kernel does not record one.
+    pub fn of_kernel(kernel: &Mixture, domain: &Domain, frame: &Frame, interior: &[bool]) -> Option<Self> {
+        let reference = kernel.meta.get("provenance")?.get("reference")?;
+        let (w, h) = (reference.get("width")?.as_f64()?, reference.get("height")?.as_f64()?);
+        let [x0, y0, x1, y1] = domain.bbox();
+        let width = ((x1 - x0) / w).max((y1 - y0) / h);
+        (width.is_finite() && width > 0.0).then(|| Self::new(domain, frame, interior, width))
+    }
+
+    /// Corrected pixels.
+    pub fn len(&self) -> usize {
+        self.pixels.len()
+    }
+
+    /// Whether the layer corrects no pixel.
+    pub fn is_empty(&self) -> bool {
+        self.pixels.is_empty()
+    }
+
+    /// The flat indices of the corrected pixels.
+    pub fn corrected_pixels(&self) -> impl Iterator<Item = usize> + '_ {
+        self.pixels.iter().map(|p| p.pixel as usize)
+    }
+
+    /// Layer pixels left as the kernel gives them (module docs).
+    pub fn skipped(&self) -> usize {
+        self.skipped
+    }
+
+    /// Replaces the layer's pixels of the one-channel `image` (a solve of the boundary values
+    /// `g(z)`) by their normal interpolation. Every tap lies outside the layer, so the order of
+    /// the pixels does not matter.
+    pub fn apply(&self, image: &mut Image, g: &(impl Fn(f64) -> f64 + Sync)) {
+        let corrected: Vec<f32> = self
+            .pixels
+            .par_iter()
+            .map(|p| {
+                let far: f64 = p.taps.iter().map(|&(k, w)| w * f64::from(image.data[k as usize])).sum();
+                (p.weight_g * g(p.z) + far) as f32
+            })
+            .collect();
+        for (p, v) in self.pixels.iter().zip(corrected) {
+            image.data[p.pixel as usize] = v;
+        }
+    }
+}
+
+/// The Lagrange weights of the nodes `t` at `x`: `Π_{j≠k} (x − t_j)/(t_k − t_j)`.
+fn lagrange_weights(x: f64, t: [f64; 3]) -> [f64; 3] {
+    std::array::from_fn(|k| (0..3).filter(|&j| j != k).map(|j| (x - t[j]) / (t[k] - t[j])).product())
+}
+
+/// The four pixels around `p` and their bilinear weights, or `None` when `p` is not between
+/// four pixel centres of `frame`.
+fn bilinear_taps(frame: &Frame, p: [f64; 2]) -> Option<[(u32, f64); 4]> {
+    let [cx, cy] = frame.to_pixel(p);
+    let (i, j) = (cx.floor(), cy.floor());
+    if i < 0.0 || j < 0.0 || i + 1.0 >= f64::from(frame.width) || j + 1.0 >= f64::from(frame.height) {
+        return None;
+    }
+    let (a, b) = (cx - i, cy - j);
+    let (i, j) = (i as u32, j as u32);
+    let at = |di: u32, dj: u32| (j + dj) * frame.width + i + di;
+    Some([(at(0, 0), (1.0 - a) * (1.0 - b)), (at(1, 0), a * (1.0 - b)), (at(0, 1), (1.0 - a) * b), (at(1, 1), a * b)])
+}
