@@ -1,7 +1,8 @@
 //! The inverse boundary-value problem (the paper's Fig. 14): with the kernel fixed, optimise the
 //! boundary mixture g so that the solve matches a target u. The solve is normalised by the
 //! kernel's unit response as [`Solver`](crate::solve::Solver) normalises it (`u = K[g]/m` with m fixed, so the image
-//! gradient is divided by m before the splat's backward pass). It is linear in g's weights,
+//! gradient is divided by m before the splat's backward pass). Its forward model has no
+//! boundary layer ([`crate::layer`]): the target is matched by the kernel's own solution. It is linear in g's weights,
 //! which start at their least-squares optimum on an even basis of lobes; Adam can then refine every
 //! parameter. The solve is differentiable in closed form; for a kernel lobe (w, μx, μy, Σxx, Σxy, σyy) and an input lobe (v, m, s) with
 //! `T = σyy + s`, `δ = m − μy`, `a = δ/T`, `N = e^{−δa/2}/√(2πT)` (MATH.md §2 with 1D y):

@@ -17,13 +17,19 @@
 //! `(t₂, u(p* + t₂n))` evaluated at `d`, with `t₁ = w + 1.5` output pixels and `t₂ = t₁ + 1`
 //! pixel (the probes' u is the image bilinearly interpolated). This is the normal interpolation
 //! of boundary-integral solvers' near-boundary evaluation (e.g. Ying, Biros and Zorin 2006),
-//! with the kernel's image as the far field. It stays linear in g, and the unit response is
-//! still reproduced (constants are exact: a constant's quadratic is the constant).
+//! with the kernel's image as the far field. It stays linear in g, and constants stay as the
+//! normalised solve gives them (a constant's quadratic is the constant, to the tolerance of the
+//! boundary values' fit).
 //!
-//! A pixel is left as the kernel gives it when a probe's four bilinear taps are not all interior
-//! pixels outside the layer, or when a probe lies closer to some other part of the boundary than
-//! to `p*` (a thin arm, a corner), so the layer never reads a corrected value or the far side of
-//! a slit.
+//! A probe is unusable when its four bilinear taps are not all interior pixels outside the
+//! layer, when some boundary lies within `0.95 t` of it (a thin arm, a corner), or when some
+//! boundary crosses the segment from `x` to it (a wall at a shallow angle). Then the line
+//! through `(0, g(z*))` and the first probe is used when only the second is unusable, and the
+//! pixel is left as the kernel gives it when the first is; so the layer never reads a corrected
+//! value or the far side of a slit. Pixels whose closest point is a slit's tip are left too.
+//!
+//! The layer needs a normalised solve (the probes' u must be the solution, not the raw
+//! `K[g]`), so [`crate::Solver`] builds it only when the settings normalise.
 //!
 //! `w` is one reference pixel of the kernel (its `provenance.reference` grid over the domain's
 //! bounding box), and at least half an output pixel.
@@ -33,12 +39,12 @@ use gilo_core::Mixture;
 use gilo_image::{Frame, Image};
 use rayon::prelude::*;
 
-/// Output pixels from the layer's edge to the first probe: the bilinear taps of a probe lie
-/// within √2 pixels of it, so every tap is outside the layer.
+/// Output pixels from the layer's edge to the first probe, so that a probe's bilinear taps
+/// (within √2 pixels of it) can lie outside the layer; each tap is still checked.
 const PROBE_MARGIN_PIXELS: f64 = 1.5;
 
-/// A probe may lie this much closer to another part of the boundary than its distance along
-/// the normal before the pixel is left uncorrected.
+/// The fraction of a probe's distance `t` along the normal that must be free of boundary around
+/// it, else it is unusable.
 const PROBE_CLEARANCE: f64 = 0.95;
 
 /// A pixel centre this close to the boundary (in pixels) is on it: its value is `g(z*)`.
@@ -96,9 +102,14 @@ impl BoundaryLayer {
             }
             let x = frame.centre_of(i);
             let n = [(x[0] - b.point[0]) / d, (x[1] - b.point[1]) / d];
+            let along = |t: f64| [b.point[0] + t * n[0], b.point[1] + t * n[1]];
             let probe_taps = |t: f64| {
-                let p = [b.point[0] + t * n[0], b.point[1] + t * n[1]];
-                let clear = domain.closest_point_if_within(p, PROBE_CLEARANCE * t).is_none();
+                let p = along(t);
+                // The ball around the probe holds its taps (√2 pixels < 0.95 t); the ball on the
+                // segment from x to the probe holds that segment, so no wall crosses it, however
+                // shallow its angle.
+                let clear = domain.closest_point_if_within(p, PROBE_CLEARANCE * t).is_none()
+                    && domain.closest_point_if_within(along(0.5 * (d + t)), 0.5 * (t - d)).is_none();
                 bilinear_taps(frame, p).filter(|taps| clear && taps.iter().all(|&(k, _)| outside_layer(k as usize)))
             };
             // The quadratic through two probes, else the line through the nearer one.
@@ -163,7 +174,8 @@ impl BoundaryLayer {
             .pixels
             .par_iter()
             .map(|p| {
-                let far: f64 = p.taps.iter().map(|&(k, w)| w * f64::from(image.data[k as usize])).sum();
+                let taps = p.taps.iter().filter(|&&(_, w)| w != 0.0);
+                let far: f64 = taps.map(|&(k, w)| w * f64::from(image.data[k as usize])).sum();
                 (p.weight_g * g(p.z) + far) as f32
             })
             .collect();

@@ -26,7 +26,8 @@ pub struct Solution {
     pub patch_ids: Vec<u32>,
     /// Culling statistics of the apply.
     pub stats: CullStats,
-    /// Seconds spent in apply and in splatting.
+    /// Seconds spent in apply, and in splatting (with the normalisation and the boundary
+    /// layer, when the solve has them).
     pub seconds: (f64, f64),
 }
 
@@ -51,7 +52,8 @@ pub struct SolveSettings {
     /// Divide by the kernel's unit response so constants are reproduced exactly ([`Solver`]).
     pub normalise: bool,
     /// Interpolate u along the normal within a reference pixel of the boundary, between its
-    /// boundary value and the kernel's solution further in ([`crate::layer`]).
+    /// boundary value and the kernel's solution further in ([`crate::layer`]); only when
+    /// normalising, since the layer reads the solution.
     pub boundary_layer: bool,
 }
 
@@ -154,8 +156,15 @@ impl<'a> Solver<'a> {
         let interior = domain.interior(&frame);
         let faces = FaceBands::of_kernel(kernel, domain)?;
         let pixel_ids = pixel_ids(faces.as_ref(), domain, &frame, &interior);
-        let layer =
-            if settings.boundary_layer { BoundaryLayer::of_kernel(kernel, domain, &frame, &interior) } else { None };
+        let layer = if settings.normalise && settings.boundary_layer {
+            let layer = BoundaryLayer::of_kernel(kernel, domain, &frame, &interior);
+            if layer.is_none() {
+                tracing::warn!("the kernel records no reference grid (provenance.reference): no boundary layer");
+            }
+            layer
+        } else {
+            None
+        };
         let mut solver =
             Self { kernel, domain, size, settings: *settings, unit: None, interior, faces, pixel_ids, layer };
         if settings.normalise {

@@ -31,7 +31,8 @@ pub const UNSEEN_MIN_RES: u32 = 128;
 const SHRINK: (f64, f64) = (0.5, 0.9);
 
 /// The kernel's largest interior rel L2 on exact harmonic solutions (x² − y², Re (x+iy)³,
-/// eˣ cos y: boundary values no fit sees), normalised solves on a `res × res` grid with
+/// eˣ cos y: boundary values no fit sees), normalised solves with the boundary layer
+/// ([`SolveSettings::exact`]) on a `res × res` grid with
 /// `res = max(reference_res, UNSEEN_MIN_RES)`. The slit angle ([`Harmonic::SlitAngle`]) is left
 /// out: its error at a slit's tips, where it winds through every value, does not fall with the fit.
 pub fn unseen_rel_l2(kernel: &Mixture, domain: &Domain, reference_res: u32, backend: Backend) -> Result<f64> {

@@ -12,23 +12,27 @@ const BOUNDARY_SAMPLES: usize = 1 << 16;
 /// A value no correct interpolation produces: the layer's pixels are set to it before it runs.
 const GARBAGE: f32 = 1e3;
 
-/// The layer of `width_px` output pixels on `name` at `size`², applied to the exact image of
-/// every test function whose layer pixels were overwritten: `(function, rel L2 over the layer,
-/// worst pixel over max |f|)`.
-fn rebuilt_rim(name: &str, size: u32, width_px: f64) -> (BoundaryLayer, Vec<(Harmonic, f64, f64)>) {
+/// The layer of `width_px` output pixels on `name` at `w × h`, applied to the exact image of
+/// every test function whose layer pixels were overwritten (and whose pixels outside the domain
+/// are NaN, which no tap may read): `(function, rel L2 over the layer, worst pixel over max |f|)`.
+fn rebuilt_rim(name: &str, (w, h): (u32, u32), width_px: f64) -> (BoundaryLayer, Vec<(Harmonic, f64, f64)>) {
     let domain = Domain::builtin(name).unwrap();
-    let frame = domain.grid(size, size).unwrap();
+    let frame = domain.grid(w, h).unwrap();
     let interior = domain.interior(&frame);
-    let layer = BoundaryLayer::new(&domain, &frame, &interior, width_px * frame.pixel_size()[0]);
+    let pixel = frame.pixel_size()[0].abs().max(frame.pixel_size()[1].abs());
+    let layer = BoundaryLayer::new(&domain, &frame, &interior, width_px * pixel);
     let errors = Harmonic::on(&domain)
         .into_iter()
         .map(|f| {
-            let exact = f.exact_image(&domain, size, size).unwrap();
+            let exact = f.exact_image(&domain, w, h).unwrap();
             // The exact boundary values, each face's own on a slit (not a fitted mixture, which
             // blurs the slit angle's jump at the tips): the nearest of 2¹⁶ samples.
             let samples = f.boundary_samples(&domain, BOUNDARY_SAMPLES);
             let g = |z: f64| samples[((z * BOUNDARY_SAMPLES as f64) as usize).min(BOUNDARY_SAMPLES - 1)].1;
             let mut image = exact.clone();
+            for (v, _) in image.data.iter_mut().zip(&interior).filter(|(_, inside)| !**inside) {
+                *v = f32::NAN;
+            }
             for i in layer.corrected_pixels() {
                 image.data[i] = GARBAGE;
             }
@@ -49,12 +53,17 @@ fn rebuilt_rim(name: &str, size: u32, width_px: f64) -> (BoundaryLayer, Vec<(Har
 
 #[test]
 fn the_layer_rebuilds_the_rim_of_exact_harmonic_functions() {
-    for (name, size, width_px) in
-        [("disk", 64, 1.5), ("star", 128, 1.0), ("occluder", 96, 1.5), ("open-curve", 128, 2.0)]
-    {
+    // The star on a non-square grid too (its pixels are not square).
+    for (name, size, width_px) in [
+        ("disk", (64, 64), 1.5),
+        ("star", (128, 128), 1.0),
+        ("star", (200, 128), 1.0),
+        ("occluder", (96, 96), 1.5),
+        ("open-curve", (128, 128), 2.0),
+    ] {
         let (layer, errors) = rebuilt_rim(name, size, width_px);
-        println!("{name} {size}²: {} pixels corrected, {} left", layer.len(), layer.skipped());
-        assert!(layer.len() > 4 * size as usize, "{name}: only {} pixels", layer.len());
+        println!("{name} {size:?}: {} pixels corrected, {} left", layer.len(), layer.skipped());
+        assert!(layer.len() > 4 * size.0 as usize, "{name}: only {} pixels", layer.len());
         assert!(layer.skipped() * 5 < layer.len(), "{name}: {} of {} left", layer.skipped(), layer.len());
         for (f, rel, worst) in errors {
             println!("  {}: rel L2 {rel:.2e}, worst {worst:.2e}", f.name());
@@ -71,9 +80,89 @@ fn the_layer_rebuilds_the_rim_of_exact_harmonic_functions() {
 /// farthest, the slit angle (a jump of 1 across the slit) is still rebuilt.
 #[test]
 fn the_layer_never_reads_across_a_slit() {
-    let (layer, errors) = rebuilt_rim("open-curve", 48, 2.0);
+    let (layer, errors) = rebuilt_rim("open-curve", (48, 48), 2.0);
     assert!(layer.len() > 100, "{} pixels", layer.len());
     let (_, rel, worst) = errors.into_iter().find(|(f, _, _)| *f == Harmonic::SlitAngle).unwrap();
     println!("slit angle at 48²: rel L2 {rel:.3e}, worst {worst:.3e}");
     assert!(worst < 0.25, "a pixel read the other face: worst {worst}");
+}
+
+/// The grid of [`two_walls`]: pixel centres at `−1 + (k + ½)/32`.
+const WALLS_GRID: u32 = 64;
+
+/// The centre of row or column `k` of [`WALLS_GRID`] over [−1, 1].
+fn walls_centre(k: u32) -> f64 {
+    -1.0 + (f64::from(k) + 0.5) * 2.0 / f64::from(WALLS_GRID)
+}
+
+/// A square with a square hole whose top edge passes 0.02 pixels below row 40's centres and a
+/// slit 0.1 pixels above that edge, so row 40's pixels see the edge as their closest boundary
+/// and their normal crosses the slit; and a vertical slit through column 50's centres.
+fn two_walls() -> Domain {
+    let px = 2.0 / f64::from(WALLS_GRID);
+    let edge = walls_centre(40) - 0.02 * px;
+    let slit = edge + 0.1 * px;
+    let column = walls_centre(50);
+    let json = format!(
+        r#"{{"curves": [
+            {{"points": [[-1, -1], [1, -1], [1, 1], [-1, 1]], "closed": true}},
+            {{"points": [[-0.6, -0.6], [0.6, -0.6], [0.6, {edge}], [-0.6, {edge}]], "closed": true}},
+            {{"points": [[-0.5, {slit}], [0.5, {slit}]]}},
+            {{"points": [[{column}, -0.9], [{column}, -0.7]]}}
+        ]}}"#
+    );
+    Domain::from_json_str(&json).unwrap()
+}
+
+/// A wall the normal crosses close to the boundary is found by the segment's clearance, though
+/// each probe is far enough from it; a pixel centre on a slit takes its boundary value, and no
+/// zero-weight tap reads a NaN.
+#[test]
+fn the_layer_never_reads_past_a_wall_across_its_normal_and_takes_boundary_values_on_it() {
+    let domain = two_walls();
+    let frame = domain.grid(WALLS_GRID, WALLS_GRID).unwrap();
+    let interior = domain.interior(&frame);
+    let layer = BoundaryLayer::new(&domain, &frame, &interior, frame.pixel_size()[0]);
+    let slit = walls_centre(40) + 0.08 * frame.pixel_size()[0];
+    // 1000 past the horizontal slit, 0 below it, NaN in the hole and at pixel 0: a corner of
+    // the layer, which no tap reads (it is in the layer), so only the unused, zero-weight taps
+    // of an on-boundary pixel could.
+    let mut image = gilo_image::Image::zeros(WALLS_GRID, WALLS_GRID, 1);
+    for (i, v) in image.data.iter_mut().enumerate() {
+        let [x, y] = frame.centre_of(i);
+        *v = if !interior[i] {
+            f32::NAN
+        } else if y > slit && x.abs() < 0.5 {
+            1e3
+        } else {
+            0.0
+        };
+    }
+    image.data[0] = f32::NAN;
+    let g = |z: f64| z;
+    layer.apply(&mut image, &g);
+    let corrected: Vec<usize> = layer.corrected_pixels().collect();
+    for &i in &corrected {
+        assert!(image.data[i].is_finite(), "pixel {i} read a NaN");
+    }
+    // Row 40 under the slit: kept at 0 or interpolated from its own side, never from the 1000s.
+    let row: Vec<usize> = (0..WALLS_GRID)
+        .map(|c| (40 * WALLS_GRID + c) as usize)
+        .filter(|&i| interior[i] && frame.centre_of(i)[0].abs() < 0.45)
+        .collect();
+    assert!(!row.is_empty());
+    for &i in &row {
+        assert!(image.data[i].abs() <= 1.0, "pixel {i} under the slit read past it: {}", image.data[i]);
+    }
+    // Column 50 on the vertical slit, away from its tips: exactly the boundary value.
+    let on_slit: Vec<usize> = (0..WALLS_GRID)
+        .map(|r| (r * WALLS_GRID + 50) as usize)
+        .filter(|&i| (-0.88..-0.72).contains(&frame.centre_of(i)[1]))
+        .collect();
+    assert!(on_slit.len() >= 4, "{} pixels on the slit", on_slit.len());
+    for &i in &on_slit {
+        assert!(corrected.contains(&i), "pixel {i} on the slit is not corrected");
+        let z = domain.closest_point(frame.centre_of(i)).z;
+        assert_eq!(image.data[i], g(z) as f32, "pixel {i} on the slit");
+    }
 }
