@@ -36,8 +36,11 @@ pub struct CaseResult {
     pub reference_noise: f64,
     /// Time of the reference, seconds.
     pub reference_seconds: f64,
-    /// Our solve time (median of 5), seconds.
+    /// Our solve time (median of 5), seconds, by a solver made once per size.
     pub solve_seconds: f64,
+    /// Seconds to make that solver (its interior, unit response `K[1]` and boundary layer), once
+    /// for every case.
+    pub setup_seconds: f64,
     /// Output lobes of our solve.
     pub output_lobes: usize,
     /// The WoS sweep, fewest walks first.
@@ -70,13 +73,19 @@ impl DomainRun<'_> {
             _ => return Err(GiloError::InvalidArgument("the demo needs at least one WoS walk count".into())),
         };
         let mut out = Vec::new();
+        // One solver per size, as a user holds one: its interior, unit response and boundary
+        // layer are made once, and each case times its solve alone.
+        let setup = std::time::Instant::now();
+        let solver = self.solver(size, &SolveSettings::exact(Backend::Cpu))?;
+        let setup_seconds = setup.elapsed().as_secs_f64();
+        let no_layer =
+            self.solver(size, &SolveSettings { boundary_layer: false, ..SolveSettings::exact(Backend::Cpu) })?;
         let cases = [held_out_cases()?, slit_face_cases(&self.domain)?].concat();
         for (k, (case, g)) in cases.into_iter().enumerate() {
             let r = self.reference(&g, size, &mask)?;
-            let (ours, t_ours) = median_seconds(5, || self.solve(&g, size, &SolveSettings::exact(Backend::Cpu)))?;
+            let (ours, t_ours) = median_seconds(5, || solver.solve(&g))?;
             let err = metrics::rel_l2(&ours.image, &r.image, Some(&mask))?;
-            let no_layer = SolveSettings { boundary_layer: false, ..SolveSettings::exact(Backend::Cpu) };
-            let err_without_layer = metrics::rel_l2(&self.solve(&g, size, &no_layer)?.image, &r.image, Some(&mask))?;
+            let err_without_layer = metrics::rel_l2(&no_layer.solve(&g)?.image, &r.image, Some(&mask))?;
             let values = SpanValues::new(&g, &self.domain.z_spans())?;
             let f = |z: f64| values.eval(z);
             let (mut sweep, mut first) = (Vec::new(), None);
@@ -127,6 +136,7 @@ impl DomainRun<'_> {
                 reference_noise: r.noise,
                 reference_seconds: r.seconds,
                 solve_seconds: t_ours,
+                setup_seconds,
                 output_lobes: ours.output.len(),
                 wos: sweep,
                 wos_walks_for_equal_error: walks_equal,
@@ -181,6 +191,14 @@ impl DomainRun<'_> {
             ],
             &rows,
         );
+        if let Some(c) = cases.first() {
+            page.paragraph(&format!(
+                "Ours solve: one solve (median of 5) by a solver made once for this size, as a user would hold one; \
+                 making it (the interior, the unit response K[1] and the boundary layer) took {:.2} ms, once for \
+                 every case. The time ratio is WoS's time for our error over ours solve.",
+                1e3 * c.setup_seconds
+            ));
+        }
         let mut series = Vec::new();
         for (k, c) in cases.iter().enumerate() {
             series.push(Series::line(
