@@ -7,7 +7,7 @@
 //!   or a high-walk-count WoS solve elsewhere (whose own noise is reported beside the error); WoS
 //!   at the configured walk counts for speed against error, and the WoS time to reach our error
 //!   (extrapolated as `err ∝ walks^-½` from the largest run, the reference noise removed in
-//!   quadrature). Images: ours, WoS at the fewest walks, the reference, both error maps.
+//!   quadrature) over our solve's (by a solver made once per size; its setup is reported apart). Images: ours, WoS at the fewest walks, the reference, both error maps.
 //! * [`Step::Spikes`] (disk only): narrow spikes at the axes and across the wrap, at the demo
 //!   size and twice it, against the closed form.
 //! * [`Step::Harmonic`]: exact harmonic solutions (x² − y², Re (x+iy)³, eˣ cos y), noise-free,
