@@ -282,15 +282,15 @@ pub fn narrow_spike_cases() -> Result<Vec<(&'static str, Mixture)>> {
         .collect()
 }
 
-/// Bins of [`BinnedValues`] over `[0, 1)`.
-const VALUE_BINS: usize = 4096;
+/// The most bins [`BinnedValues`] lays over `[0, 1)`.
+const MAX_VALUE_BINS: usize = 4096;
 
 /// A lobe of g is read within this many σ of its mean: beyond, its density is below
 /// `e^{−18} ≈ 1.5·10⁻⁸` of its peak.
 const VALUE_REACH_SIGMAS: f64 = 6.0;
 
 /// One lobe (or copy) of g as [`BinnedValues`] reads it: `scale · exp(−(z − mean)² · inv_two_var)`.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone, Copy, Default)]
 struct BinnedLobe {
     span: u32,
     mean: f64,
@@ -303,16 +303,21 @@ struct BinnedLobe {
 /// [`SpanValues::eval`] to `1.5·10⁻⁸` of the peak of each lobe left out. The boundary layer reads
 /// g once per layer pixel (48,000 reads for a 1024² solve of the star), where the full sum over a
 /// 500-lobe g and its copies costs more than the layer's interpolation.
+///
+/// A bin is as wide as the narrowest lobe's reach (at most [`MAX_VALUE_BINS`] bins): narrower
+/// bins would not shorten a read, which sums every lobe reaching it, but would list each lobe in
+/// more of them. The lists are held flat (`starts[b]..starts[b + 1]` in `lobes`).
 #[derive(Debug, Clone)]
 pub struct BinnedValues {
     spans: Vec<ZSpan>,
-    bins: Vec<Vec<BinnedLobe>>,
+    starts: Vec<usize>,
+    lobes: Vec<BinnedLobe>,
 }
 
 impl BinnedValues {
     fn new(values: &SpanValues) -> Self {
-        let mut bins = vec![Vec::new(); VALUE_BINS];
-        let n = VALUE_BINS as f64;
+        // Every lobe and copy that reaches its span, with the z range it reaches.
+        let mut reached = Vec::new();
         for (c, (span, part)) in values.spans.iter().zip(&values.parts).enumerate() {
             for sh in span.shifts() {
                 for lobe in part.lobes() {
@@ -320,32 +325,55 @@ impl BinnedValues {
                     let mean = lobe.mean[0] + sh;
                     let reach = VALUE_REACH_SIGMAS * var.sqrt();
                     let (lo, hi) = ((mean - reach).max(span.lo), (mean + reach).min(span.hi));
-                    if lo >= hi {
-                        continue;
-                    }
-                    let entry = BinnedLobe {
-                        span: c as u32,
-                        mean,
-                        inv_two_var: 0.5 / var,
-                        scale: lobe.weight[0] / (std::f64::consts::TAU * var).sqrt(),
-                    };
-                    let (b0, b1) =
-                        (((lo * n).floor() as usize).min(VALUE_BINS - 1), ((hi * n).ceil() as usize).min(VALUE_BINS));
-                    for bin in &mut bins[b0..b1.max(b0 + 1)] {
-                        bin.push(entry);
+                    if lo < hi {
+                        let scale = lobe.weight[0] / (std::f64::consts::TAU * var).sqrt();
+                        reached.push((
+                            lo,
+                            hi,
+                            reach,
+                            BinnedLobe { span: c as u32, mean, inv_two_var: 0.5 / var, scale },
+                        ));
                     }
                 }
             }
         }
-        Self { spans: values.spans.clone(), bins }
+        let narrowest = reached.iter().map(|r| r.2).fold(f64::INFINITY, f64::min);
+        let bins = (1.0 / narrowest).ceil().clamp(1.0, MAX_VALUE_BINS as f64) as usize;
+        let n = bins as f64;
+        let range = |lo: f64, hi: f64| {
+            let b0 = ((lo * n).floor() as usize).min(bins - 1);
+            (b0, ((hi * n).ceil() as usize).clamp(b0 + 1, bins))
+        };
+        // Counted, then filled: one flat list.
+        let mut starts = vec![0usize; bins + 1];
+        for &(lo, hi, _, _) in &reached {
+            let (b0, b1) = range(lo, hi);
+            for count in &mut starts[b0 + 1..=b1] {
+                *count += 1;
+            }
+        }
+        for b in 0..bins {
+            starts[b + 1] += starts[b];
+        }
+        let mut fill = starts.clone();
+        let mut lobes = vec![BinnedLobe::default(); starts[bins]];
+        for &(lo, hi, _, lobe) in &reached {
+            let (b0, b1) = range(lo, hi);
+            for slot in &mut fill[b0..b1] {
+                lobes[*slot] = lobe;
+                *slot += 1;
+            }
+        }
+        Self { spans: values.spans.clone(), starts, lobes }
     }
 
     /// `g(z)` from the lobes that reach `z` (type docs).
     pub fn eval(&self, z: f64) -> f64 {
         let c = span_of(&self.spans, z) as u32;
         let z = z.rem_euclid(1.0);
-        let bin = ((z * VALUE_BINS as f64) as usize).min(VALUE_BINS - 1);
-        self.bins[bin]
+        let bins = self.starts.len() - 1;
+        let bin = ((z * bins as f64) as usize).min(bins - 1);
+        self.lobes[self.starts[bin]..self.starts[bin + 1]]
             .iter()
             .filter(|l| l.span == c)
             .map(|l| l.scale * (-(z - l.mean).powi(2) * l.inv_two_var).exp())

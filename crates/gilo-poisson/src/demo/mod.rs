@@ -227,8 +227,9 @@ struct Reference {
     seconds: f64,
 }
 
-/// `n` random narrow input lobes (the culling and timing input), seeded.
-fn random_input(n: usize, seed: u64) -> Result<Mixture> {
+/// `n` random narrow input lobes (the culling and timing input, and the `poisson_solve` bench's),
+/// seeded: σ ∈ [0.004, 0.03], means uniform in z, weights in [−0.2, 1]·20/n.
+pub fn random_input(n: usize, seed: u64) -> Result<Mixture> {
     let mut rng = Rng::new(seed);
     let mut g = Mixture::new(1, 1)?;
     for _ in 0..n {
