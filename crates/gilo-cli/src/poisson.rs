@@ -415,7 +415,9 @@ pub fn run(cmd: PoissonCommand) -> Result<(), GiloError> {
             let s = solver.solve(&g)?;
             write_with_preview(&s.image, &a.output)?;
             let unit_seconds = solver.unit_response().map(|(_, t)| t);
-            let layer = solver.boundary_layer().map(|l| json!({"pixels": l.len(), "left_as_solved": l.skipped()}));
+            let layer = solver
+                .boundary_layer()
+                .map(|l| json!({"pixels": l.len(), "by_line": l.linear(), "left_as_solved": l.skipped()}));
             println!(
                 "{}",
                 json!({"output_lobes": s.output.len(), "cull": s.stats.to_json(&settings.cull), "budget": settings.budget,

@@ -77,6 +77,8 @@ pub struct BoundaryLayer {
     /// Layer pixels left uncorrected (a probe too close to another part of the boundary, or a tap
     /// outside the domain or in the layer).
     skipped: usize,
+    /// Corrected pixels whose second probe was unusable: the line through the first.
+    linear: usize,
 }
 
 impl BoundaryLayer {
@@ -92,13 +94,14 @@ impl BoundaryLayer {
             .collect();
         let outside_layer = |i: usize| interior[i] && near[i].is_none_or(|b| b.distance >= width);
         let tips = slit_tips(domain);
-        let layer_pixel = |i: usize, b: &crate::domain::BoundaryPoint| -> Option<LayerPixel> {
+        // A corrected pixel, and whether it is the line through the first probe alone.
+        let layer_pixel = |i: usize, b: &crate::domain::BoundaryPoint| -> Option<(LayerPixel, bool)> {
             if tips.iter().any(|&(curve, z)| curve == b.curve && (b.z - z).abs() < TIP_Z) {
                 return None;
             }
             let d = b.distance;
             if d <= ON_BOUNDARY * pixel {
-                return Some(LayerPixel { pixel: i as u32, z: b.z, weight_g: 1.0, taps: [(0, 0.0); 8] });
+                return Some((LayerPixel { pixel: i as u32, z: b.z, weight_g: 1.0, taps: [(0, 0.0); 8] }, false));
             }
             let x = frame.centre_of(i);
             let n = [(x[0] - b.point[0]) / d, (x[1] - b.point[1]) / d];
@@ -113,27 +116,28 @@ impl BoundaryLayer {
                 bilinear_taps(frame, p).filter(|taps| clear && taps.iter().all(|&(k, _)| outside_layer(k as usize)))
             };
             // The quadratic through two probes, else the line through the nearer one.
-            let (weight_g, probes) = match (probe_taps(t1)?, probe_taps(t2)) {
+            let (weight_g, probes, linear) = match (probe_taps(t1)?, probe_taps(t2)) {
                 (a, Some(c)) => {
                     let [l0, l1, l2] = lagrange_weights(d, [0.0, t1, t2]);
-                    (l0, [(a, l1), (c, l2)])
+                    (l0, [(a, l1), (c, l2)], false)
                 }
-                (a, None) => (1.0 - d / t1, [(a, d / t1), (a, 0.0)]),
+                (a, None) => (1.0 - d / t1, [(a, d / t1), (a, 0.0)], true),
             };
             let mut taps = [(0u32, 0.0f64); 8];
             for (slot, (tap, w)) in taps.iter_mut().zip(probes.iter().flat_map(|(t, l)| t.map(|(k, w)| (k, l * w)))) {
                 *slot = (tap, w);
             }
-            Some(LayerPixel { pixel: i as u32, z: b.z, weight_g, taps })
+            Some((LayerPixel { pixel: i as u32, z: b.z, weight_g, taps }, linear))
         };
-        let in_layer: Vec<Option<LayerPixel>> = near
+        let in_layer: Vec<Option<(LayerPixel, bool)>> = near
             .par_iter()
             .enumerate()
             .filter_map(|(i, b)| b.filter(|b| b.distance < width).map(|b| layer_pixel(i, &b)))
             .collect();
         let skipped = in_layer.iter().filter(|p| p.is_none()).count();
-        let pixels = in_layer.into_iter().flatten().collect();
-        Self { pixels, skipped }
+        let linear = in_layer.iter().flatten().filter(|(_, linear)| *linear).count();
+        let pixels = in_layer.into_iter().flatten().map(|(p, _)| p).collect();
+        Self { pixels, skipped, linear }
     }
 
     /// The layer of `kernel` on `domain` over `frame`: its width is one pixel of the kernel's
@@ -164,6 +168,12 @@ impl BoundaryLayer {
     /// Layer pixels left as the kernel gives them (module docs).
     pub fn skipped(&self) -> usize {
         self.skipped
+    }
+
+    /// Corrected pixels whose second probe was unusable, so u is the line through `g(z*)` and
+    /// the first probe (module docs).
+    pub fn linear(&self) -> usize {
+        self.linear
     }
 
     /// Replaces the layer's pixels of the one-channel `image` (a solve of the boundary values
