@@ -1,9 +1,11 @@
-//! The Poisson solve with and without its boundary layer, in the same run: the shipped star
-//! kernel (3000 lobes) and the demo's 500 random input lobes (the paper's timing case), mass
-//! culling at 1e-6, on the CPU at 128² and 512². Timed: a solve by a solver made once (the
-//! normalised solve alone, and with the layer, which adds reading the boundary values and the
-//! interpolation of the layer's pixels), and making the solver (interior, unit response and,
-//! when asked, the layer).
+//! The Poisson solve in the same run: the shipped star kernel (3000 lobes) and the demo's 500
+//! random input lobes (the paper's timing case), on the CPU at 128² and 512². Timed: a solve by
+//! a solver made once, and making the solver (interior, unit response and, when asked, the
+//! layer), for
+//! - the pairs splatted with mass culling at 1e-6, with and without the boundary layer (which
+//!   adds reading the boundary values and interpolating the layer's pixels);
+//! - the conditional solve ([`gilo_poisson::conditional`]: no pairs, nothing culled), with the
+//!   layer.
 
 // `criterion_group!` expands to undocumented public functions.
 #![allow(missing_docs)]
@@ -12,7 +14,7 @@ use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
 use gilo_core::cull::CullPolicy;
 use gilo_poisson::Domain;
 use gilo_poisson::demo::random_input;
-use gilo_poisson::solve::{SolveSettings, Solver};
+use gilo_poisson::solve::{SolveMethod, SolveSettings, Solver};
 use gilo_raster::render::Backend;
 use std::hint::black_box;
 use std::path::Path;
@@ -23,22 +25,25 @@ fn poisson_solve(c: &mut Criterion) {
     let domain = Domain::builtin("star").expect("star");
     let g = random_input(500, 9).expect("input");
     let culled = SolveSettings {
+        method: SolveMethod::Pairs,
         cull: CullPolicy { mass_eps: Some(1e-6), sigma_k: None },
         ..SolveSettings::exact(Backend::Cpu)
     };
     let no_layer = SolveSettings { boundary_layer: false, ..culled };
+    let conditional = SolveSettings { method: SolveMethod::Conditional, ..SolveSettings::exact(Backend::Cpu) };
+    let variants = [("pairs, no layer", &no_layer), ("pairs, layer", &culled), ("conditional, layer", &conditional)];
     let mut group = c.benchmark_group("poisson_solve");
     group.sample_size(10);
     for size in [128u32, 512] {
-        let with = Solver::new(&kernel, &domain, (size, size), &culled).expect("solver");
-        let without = Solver::new(&kernel, &domain, (size, size), &no_layer).expect("solver");
-        let pixels = with.boundary_layer().map_or(0, |l| l.len());
-        for (name, solver) in [("no layer", &without), ("layer", &with)] {
+        let mut pixels = 0;
+        for (name, settings) in variants {
+            let solver = Solver::new(&kernel, &domain, (size, size), settings).expect("solver");
+            pixels = pixels.max(solver.boundary_layer().map_or(0, |l| l.len()));
             group.bench_function(BenchmarkId::new(format!("solve {size}²"), name), |b| {
                 b.iter(|| solver.solve(black_box(&g)).expect("solve"))
             });
         }
-        for (name, settings) in [("no layer", &no_layer), ("layer", &culled)] {
+        for (name, settings) in variants {
             group.bench_function(BenchmarkId::new(format!("solver {size}²"), name), |b| {
                 b.iter(|| Solver::new(&kernel, &domain, (size, size), settings).expect("solver"))
             });

@@ -11,7 +11,7 @@ use gilo_poisson::boundary::{SpanValues, read_boundary};
 use gilo_poisson::harmonic::{self, CHECK_INSET, CHECK_SAMPLES, Harmonic};
 use gilo_poisson::kernel::{DISK_RECIPE, finish_kernel, fit_config, kernel_domain, kernel_slicer};
 use gilo_poisson::reference::{ReferenceSpec, default_z_bins, harmonic_measure_part};
-use gilo_poisson::solve::{DEFAULT_BUDGET, SolveSettings, Solver};
+use gilo_poisson::solve::{DEFAULT_BUDGET, SolveMethod, SolveSettings, Solver};
 use gilo_poisson::target::{UnseenTarget, fit_to_unseen_target, slice_target, unseen_rel_l2};
 use gilo_poisson::wos::WosOptions;
 use gilo_poisson::{Domain, ReferenceVolume, wos};
@@ -129,7 +129,8 @@ pub struct FitArgs {
     /// Round cap for --target-rel-l2 (round 1 included).
     #[arg(long, default_value_t = 4)]
     max_rounds: usize,
-    /// Iterations (each a batch of 8 slices); with --target-rel-l2, the cap of each round.
+    /// Iterations, each a batch of one slice per 16 reference z bins, at least 8 (so every bin is
+    /// drawn about 250 times in 4000); with --target-rel-l2, the cap of each round.
     #[arg(long, default_value_t = DISK_RECIPE.iterations)]
     iters: usize,
     /// Seed.
@@ -154,6 +155,19 @@ pub struct FitArgs {
     checkpoint_every: usize,
 }
 
+/// The solve's two corrections of the kernel's image, shared by `solve` and `check`.
+#[derive(Args, Clone, Copy)]
+pub struct Corrections {
+    /// Leave u unnormalised: skip the division by the kernel's unit response K[1] that makes
+    /// constants exact (see `gilo_poisson::solve::Solver`).
+    #[arg(long)]
+    no_normalise: bool,
+    /// Leave the boundary layer as the kernel gives it: skip the interpolation along the normal
+    /// within a reference pixel of the boundary (see `gilo_poisson::layer`).
+    #[arg(long)]
+    no_boundary_layer: bool,
+}
+
 /// `gilo poisson solve`.
 #[derive(Args)]
 pub struct SolveArgs {
@@ -166,25 +180,25 @@ pub struct SolveArgs {
     /// Output size WxH over the domain's bounding box.
     #[arg(long, default_value = "256x256")]
     size: String,
-    /// Drop pairs of exact mass ≤ EPS (bound recorded in the summary).
+    /// How K[g] is evaluated: `conditional` splats each kernel lobe once, its z-conditional read
+    /// from a table of the blurred boundary values (no pairs, so nothing culled; the CPU only),
+    /// `pairs` forms and splats the culled output lobes (the paper's, on any backend), `auto`
+    /// picks `conditional` when the splat runs on the CPU (see `gilo_poisson::conditional`).
+    #[arg(long, value_enum, default_value_t = SolveMethod::default())]
+    method: SolveMethod,
+    /// Drop pairs of exact mass ≤ EPS (bound recorded in the summary; pairs only).
     #[arg(long, allow_hyphen_values = true)]
     cull_mass: Option<f64>,
-    /// The paper's K-σ overlap test.
+    /// The paper's K-σ overlap test (pairs only).
     #[arg(long, allow_hyphen_values = true)]
     cull_sigma: Option<f64>,
     /// The rasteriser's global error budget ε: ∫|K[g] − K_ε[g]| ≤ ε Σ|w| over the output lobes
     /// (before the division by the unit response), with light, wide lobes cut hard or dropped
-    /// (0 keeps every footprint whole).
+    /// (0 keeps every footprint whole; pairs only).
     #[arg(long, default_value_t = DEFAULT_BUDGET, allow_hyphen_values = true)]
     budget: f64,
-    /// Leave u unnormalised: skip the division by the kernel's unit response K[1] that makes
-    /// constants exact (see `gilo_poisson::solve::Solver`).
-    #[arg(long)]
-    no_normalise: bool,
-    /// Leave the boundary layer as the kernel gives it: skip the interpolation along the normal
-    /// within a reference pixel of the boundary (see `gilo_poisson::layer`).
-    #[arg(long)]
-    no_boundary_layer: bool,
+    #[command(flatten)]
+    corrections: Corrections,
     /// Where the rasteriser runs.
     #[arg(long, value_enum, default_value_t = Backend::default())]
     backend: Backend,
@@ -215,13 +229,8 @@ pub struct CheckArgs {
     /// Also write each case's error image `|u − f|` (EXR with a PNG preview) into this folder.
     #[arg(long)]
     out: Option<PathBuf>,
-    /// Check the unnormalised kernel (no division by its unit response K[1]).
-    #[arg(long)]
-    no_normalise: bool,
-    /// Leave the boundary layer as the kernel gives it: skip the interpolation along the normal
-    /// within a reference pixel of the boundary (see `gilo_poisson::layer`).
-    #[arg(long)]
-    no_boundary_layer: bool,
+    #[command(flatten)]
+    corrections: Corrections,
 }
 
 /// `gilo poisson check`: one JSON line per harmonic function and size, with the relative L2 and
@@ -231,8 +240,8 @@ fn check(a: CheckArgs) -> Result<(), GiloError> {
     let domain = kernel_domain(&kernel).map_err(|e| e.in_file(&a.kernel))?;
     let sizes: Vec<(u32, u32)> = a.sizes.split(',').map(parse_size).collect::<Result<_, _>>()?;
     let settings = SolveSettings {
-        normalise: !a.no_normalise,
-        boundary_layer: !a.no_boundary_layer,
+        normalise: !a.corrections.no_normalise,
+        boundary_layer: !a.corrections.no_boundary_layer,
         ..SolveSettings::exact(a.backend)
     };
     // f ≡ 1 is exact by construction once normalised, so it checks the kernel's own unit response.
@@ -335,7 +344,7 @@ fn fit(a: FitArgs) -> Result<(), GiloError> {
     let config = |budget| FitConfig {
         checkpoint_every: a.checkpoint_every,
         objective: a.objective,
-        ..fit_config(budget, a.iters, a.seed)
+        ..fit_config(budget, a.iters, a.seed, reference.z_bins)
     };
     let start = std::time::Instant::now();
     let (kernel, eval, unseen, target) = match crate::fit::budget(a.gaussians, None, a.target_rel_l2, a.max_gaussians)?
@@ -405,11 +414,12 @@ pub fn run(cmd: PoissonCommand) -> Result<(), GiloError> {
             let domain = kernel_domain(&kernel).map_err(|e| e.in_file(&a.kernel))?;
             let g = read_boundary(&a.boundary, &domain.z_spans())?;
             let settings = SolveSettings {
+                method: a.method,
                 cull: CullPolicy { mass_eps: a.cull_mass, sigma_k: a.cull_sigma },
                 budget: (a.budget != 0.0).then_some(a.budget),
                 backend: a.backend,
-                normalise: !a.no_normalise,
-                boundary_layer: !a.no_boundary_layer,
+                normalise: !a.corrections.no_normalise,
+                boundary_layer: !a.corrections.no_boundary_layer,
             };
             let solver = Solver::new(&kernel, &domain, parse_size(&a.size)?, &settings)?;
             let s = solver.solve(&g)?;
@@ -420,7 +430,8 @@ pub fn run(cmd: PoissonCommand) -> Result<(), GiloError> {
                 .map(|l| json!({"pixels": l.len(), "by_line": l.linear(), "left_as_solved": l.skipped()}));
             println!(
                 "{}",
-                json!({"output_lobes": s.output.len(), "cull": s.stats.to_json(&settings.cull), "budget": settings.budget,
+                json!({"method": solver.method().name(), "output_lobes": s.output.len(),
+                       "cull": s.stats.to_json(&settings.cull), "budget": settings.budget,
                        "seconds_apply": s.seconds.0, "seconds_splat": s.seconds.1,
                        "seconds_unit_response_once": unit_seconds, "boundary_layer": layer})
             );

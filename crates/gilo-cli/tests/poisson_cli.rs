@@ -92,13 +92,32 @@ fn every_poisson_subcommand_runs_end_to_end() {
         (0..64).map(|k| format!("{},{}\n", k as f64 / 64.0, (k as f64 / 10.0).sin())).collect::<String>(),
     )
     .unwrap();
-    for (b, extra) in [(&boundary, &[][..]), (&csv, &["--cull-mass", "1e-6"][..]), (&csv, &["--no-boundary-layer"][..])]
-    {
+    // On the CPU the default method is the conditional solve, which forms no output lobes.
+    let cases = [
+        (&boundary, &[][..], "conditional"),
+        (&csv, &["--method", "pairs", "--cull-mass", "1e-6"][..], "pairs"),
+        (&csv, &["--no-boundary-layer"][..], "conditional"),
+    ];
+    for (b, extra, method) in cases {
         let out = path(&d, "u.exr");
-        let mut args = vec!["poisson", "solve", "--kernel", &kernel, "--boundary", b, "--size", "32x32", "-o", &out];
+        let mut args = vec![
+            "poisson",
+            "solve",
+            "--kernel",
+            &kernel,
+            "--boundary",
+            b,
+            "--size",
+            "32x32",
+            "--backend",
+            "cpu",
+            "-o",
+            &out,
+        ];
         args.extend(extra);
         let s = json(&gilo(&args));
-        assert!(s["output_lobes"].as_u64().unwrap() > 0);
+        assert_eq!(s["method"], method, "{s}");
+        assert_eq!(s["output_lobes"].as_u64().unwrap() > 0, method == "pairs", "{s}");
         assert!(Path::new(&out).exists() && d.join("u.png").exists());
         // The fitted kernel records its reference grid, so its solves have a boundary layer.
         let layer = s["boundary_layer"]["pixels"].as_u64();
@@ -313,10 +332,11 @@ fn demo_writes_a_complete_report() {
         let spikes = r["spikes"].as_array().map_or(0, Vec::len);
         assert_eq!(spikes, if domain == "disk" { 10 } else { 0 });
         let culling = r["culling"].as_array().unwrap();
-        assert_eq!(culling.len(), 6);
+        assert_eq!(culling.len(), 7);
         assert!(culling[1]["kept_fraction"].as_f64().unwrap() < 1.0);
-        // The rasteriser budgets (1e-4 and 1e-3 of Σ|w| in L1) barely move the solution.
-        for row in &culling[4..] {
+        // The rasteriser budgets (1e-4 and 1e-3 of Σ|w| in L1) barely move the solution, and
+        // the conditional solve (the last row) sums every pair.
+        for row in &culling[4..6] {
             let change = row["rel_l2_vs_unculled"].as_f64().unwrap();
             assert!(row["budget"].is_f64() && change < 0.02, "{domain}: {row}");
         }
@@ -329,7 +349,11 @@ fn demo_writes_a_complete_report() {
             assert!(err.is_finite() && err < 0.2, "{domain}: {h}");
             assert!(out.join(domain).join(format!("harmonic_error_{}.png", k + 1)).exists(), "{domain}: {h}");
         }
-        assert_eq!(r["timings"]["rows"].as_array().unwrap().len(), 8);
+        let conditional = culling[6]["rel_l2_vs_unculled"].as_f64().unwrap();
+        assert!(conditional < 1e-3, "{domain}: the conditional solve moved u by {conditional}");
+        let timings = r["timings"]["rows"].as_array().unwrap();
+        assert_eq!(timings.len(), 8);
+        assert!(timings.iter().all(|t| t["cpu_conditional_seconds"].as_f64().is_some_and(|s| s > 0.0)));
         assert_eq!(r["baselines"].as_array().unwrap().len(), 3);
         for f in
             ["case0_ours.png", "case0_wos.png", "case0_reference.png", "case0_error_ours.png", "case2_error_wos.png"]

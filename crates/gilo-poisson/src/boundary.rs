@@ -215,6 +215,16 @@ impl SpanValues {
         Ok(out)
     }
 
+    /// The lobes of span `c` and all their copies at `z ± p_c`, as `(mean, variance, weight)`:
+    /// what [`SpanValues::input_for`] picks from.
+    pub fn lobes_with_copies(&self, c: usize) -> Vec<(f64, f64, f64)> {
+        let shifts = self.spans[c].shifts();
+        self.parts[c]
+            .lobes()
+            .flat_map(|l| shifts.iter().map(move |sh| (l.mean[0] + sh, l.cov[0], l.weight[0])))
+            .collect()
+    }
+
     /// The spans.
     pub fn spans(&self) -> &[ZSpan] {
         &self.spans

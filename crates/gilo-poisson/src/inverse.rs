@@ -23,7 +23,7 @@ use crate::boundary::{Z_OVERLAP_CUTOFF, split_by_span};
 use crate::domain::Domain;
 use crate::domain::{ZSpan, span_of};
 use crate::faces::{FaceBands, PLAIN_LOBE};
-use crate::solve::{SolveSettings, normalise, solve_options, unit_response};
+use crate::solve::{SolveMethod, SolveSettings, normalise, solve_options, unit_response};
 use gilo_core::{GiloError, Mixture, Result, linalg};
 use gilo_fit::adam::{Adam, AdamConfig, ParamGroup, Schedule};
 use gilo_fit::loss::{ImageShape, LossKind, Mask, loss};
@@ -97,7 +97,9 @@ impl<'a> InverseProblem<'a> {
     pub fn new(kernel: &'a Mixture, domain: &Domain, target: &'a Image, k: usize, backend: Backend) -> Result<Self> {
         Self::check(kernel, target, k)?;
         let size = (target.width, target.height);
-        let unit = unit_response(kernel, domain, size, &SolveSettings::exact(backend))?;
+        // The same pairs as the forward model below, so the division matches it.
+        let pairs = SolveSettings { method: SolveMethod::Pairs, ..SolveSettings::exact(backend) };
+        let unit = unit_response(kernel, domain, size, &pairs)?;
         Self::with_unit(kernel, domain, target, k, backend, unit)
     }
 

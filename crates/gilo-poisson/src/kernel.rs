@@ -3,6 +3,7 @@
 
 use crate::domain::Domain;
 use crate::faces::{FACE_BAND_KEY, FACE_BAND_PIXELS, FaceBands};
+use crate::layer::layer_width;
 use crate::reference::ReferenceVolume;
 use crate::wos::WosOptions;
 use gilo_core::{Mixture, Result};
@@ -40,18 +41,34 @@ pub fn kernel_slicer(domain: &Domain, reference: &ReferenceVolume) -> Result<Vol
 /// The face cut of a kernel fitted to `reference` on `domain`: a band
 /// [`FACE_BAND_PIXELS`] reference pixels wide, or `None` without slits.
 pub fn reference_faces(domain: &Domain, reference: &ReferenceVolume) -> Result<Option<FaceBands>> {
-    let [x0, y0, x1, y1] = reference.bbox;
-    let pixel = ((x1 - x0) / reference.width as f64).max((y1 - y0) / reference.height as f64);
-    FaceBands::new(domain, FACE_BAND_PIXELS * pixel)
+    FaceBands::new(domain, FACE_BAND_PIXELS * layer_width(reference.bbox, reference.width, reference.height))
 }
 
-/// The fit settings that suit a Poisson kernel: linear values (the solve is linear in P), and
-/// batches of 8 slices per step, so that every lobe's z extent sees a gradient often enough.
-/// The objective stays L1 + D-SSIM, the recipe of the shipped kernels; [`Objective::L2`] is
-/// unbiased on the reference's counts and lowered the rim's mass deficit on a holed star, but
-/// converged slower on the holed disk (docs/ARCHITECTURE.md).
-pub fn fit_config(budget: Budget, iterations: usize, seed: u64) -> FitConfig {
-    FitConfig { budget, iterations, seed, tone: Tone::Linear, batch: 8, ..Default::default() }
+/// Reference z bins per slice of a step's batch: each step draws one slice per this many bins.
+pub const BINS_PER_BATCH_SLICE: usize = 16;
+
+/// The fewest slices per step.
+pub const MIN_BATCH: usize = 8;
+
+/// The slices per step for a reference of `z_bins` bins: one per [`BINS_PER_BATCH_SLICE`] bins,
+/// at least [`MIN_BATCH`]. So in the default 4000 iterations every bin is drawn about 250 times
+/// whatever the bin count, and a lobe's z extent sees a gradient as often on the star's 256
+/// bins as on the disk's 128. With the batch fixed at 8, the star's bins were drawn half as
+/// often as the disk's: its 3000-lobe fit read slice rel L2 0.144 and 2.85% on a narrow spike
+/// against WoS; at 16 slices a step (or 8000 iterations, the same work) it reads 0.087 and
+/// 2.38% (docs/ARCHITECTURE.md).
+pub fn batch_for_bins(z_bins: usize) -> usize {
+    (z_bins / BINS_PER_BATCH_SLICE).max(MIN_BATCH)
+}
+
+/// The fit settings that suit a Poisson kernel on a reference of `z_bins` bins: linear values
+/// (the solve is linear in P), and [`batch_for_bins`] slices per step, so that every lobe's z
+/// extent sees a gradient often enough. The objective stays L1 + D-SSIM, the recipe of the
+/// shipped kernels; [`Objective::L2`] is unbiased on the reference's counts and lowered the
+/// rim's mass deficit on a holed star, but converged slower on the holed disk
+/// (docs/ARCHITECTURE.md).
+pub fn fit_config(budget: Budget, iterations: usize, seed: u64, z_bins: usize) -> FitConfig {
+    FitConfig { budget, iterations, seed, tone: Tone::Linear, batch: batch_for_bins(z_bins), ..Default::default() }
 }
 
 /// How a kernel is made from scratch: the WoS reference and the fit.
@@ -91,8 +108,8 @@ pub const DISK_RECIPE: KernelRecipe = KernelRecipe {
 
 /// The recipe of the star kernel shipped with `gilo poisson demo`: 3000 lobes fitted to the pixel
 /// averages on a 128² grid of 256 z bins × 16000 walks per pixel, the bins of
-/// [`default_z_bins`](crate::reference::default_z_bins) for its thin arms (12 minutes of fit on
-/// one loaded core).
+/// [`default_z_bins`](crate::reference::default_z_bins) for its thin arms, fitted at
+/// [`batch_for_bins`]'s 16 slices a step.
 ///
 /// The z bins were the first limit: with 128 bins (at 64², 1200 lobes) the kernel read 2.9% on
 /// Re (x+iy)³ over the interior, nearly all of it within 0.05 of the boundary, and neither 2400
@@ -101,7 +118,10 @@ pub const DISK_RECIPE: KernelRecipe = KernelRecipe {
 /// wide, so a rim pixel's harmonic measure is blurred with the other side of the arm, and a
 /// narrow spike on one side read 5.4% against WoS; at 128² with 3000 lobes it reads 3.8% (1.3%
 /// on Re (x+iy)³). Beyond 0.05 of the boundary x² − y² reads 7.9%, in the body where the arms
-/// meet and the function is small (2.7% with the 128-bin kernel).
+/// meet and the function is small (2.7% with the 128-bin kernel). The third was the batch: at 8
+/// slices a step each bin was drawn half as often as the disk's ([`batch_for_bins`]); at 16 the
+/// same reference and lobes read 1.1 / 2.4 / 2.0% against WoS at 4096 walks (wide lobe, narrow
+/// spike, sum) and 0.78% on Re (x+iy)³.
 pub const STAR_RECIPE: KernelRecipe = KernelRecipe { res: 128, z_bins: 256, walks: 16000, lobes: 3000, ..DISK_RECIPE };
 
 /// The recipe of the `occluder` kernel shipped with `gilo poisson demo`: the CLI defaults
@@ -132,7 +152,7 @@ pub fn make_kernel(
         recipe.seed,
         &opts,
     )?;
-    let config = fit_config(Budget::Lobes(recipe.lobes), recipe.iterations, recipe.seed);
+    let config = fit_config(Budget::Lobes(recipe.lobes), recipe.iterations, recipe.seed, reference.z_bins);
     fit_kernel(domain, &reference, config, Backend::Cpu, &AtomicBool::new(false), progress)
 }
 

@@ -61,6 +61,13 @@ fn slit_tips(domain: &Domain) -> Vec<(usize, f64)> {
     open.flat_map(|(c, (_, span))| [(c, span.lo), (c, span.hi), (c, 0.5 * (span.lo + span.hi))]).collect()
 }
 
+/// The layer's width for a kernel fitted on a `width × height` reference grid over `bbox`: one
+/// reference pixel, the larger side of it.
+pub fn layer_width(bbox: [f64; 4], width: u32, height: u32) -> f64 {
+    let [x0, y0, x1, y1] = bbox;
+    ((x1 - x0) / f64::from(width)).max((y1 - y0) / f64::from(height))
+}
+
 /// One corrected pixel: `u[pixel] = weight_g · g(z) + Σ weight · image[tap]`.
 #[derive(Debug, Clone, Copy)]
 struct LayerPixel {
@@ -144,9 +151,8 @@ impl BoundaryLayer {
     /// reference grid, or `None` when the kernel does not record one.
     pub fn of_kernel(kernel: &Mixture, domain: &Domain, frame: &Frame, interior: &[bool]) -> Option<Self> {
         let reference = kernel.meta.get("provenance")?.get("reference")?;
-        let (w, h) = (reference.get("width")?.as_f64()?, reference.get("height")?.as_f64()?);
-        let [x0, y0, x1, y1] = domain.bbox();
-        let width = ((x1 - x0) / w).max((y1 - y0) / h);
+        let (w, h) = (reference.get("width")?.as_u64()?, reference.get("height")?.as_u64()?);
+        let width = layer_width(domain.bbox(), u32::try_from(w).ok()?, u32::try_from(h).ok()?);
         (width.is_finite() && width > 0.0).then(|| Self::new(domain, frame, interior, width))
     }
 

@@ -14,7 +14,8 @@
 //! * [`baselines`]: fixed-output-basis compressions of the reference at an equal number of floats
 //!   (Haar top-K, K 1D Gaussians per vertex; the paper's Fig. 9).
 //! * [`boundary`], [`kernel`], [`solve`]: boundary values as 1D mixtures, the 3D kernel fit, and
-//!   the closed-form solve with culling and the interior mask; [`inverse`]: boundary values from a
+//!   the closed-form solve with culling and the interior mask; [`conditional`]: the same solve
+//!   splatted by kernel lobe, without output lobes; [`inverse`]: boundary values from a
 //!   target solution, through the differentiable solve; [`faces`]: the cut of each slit's
 //!   faces in the splat; [`layer`]: the boundary layer, interpolated along the normal between g and
 //!   the solve further in; [`harmonic`]: exact solutions on any
@@ -25,6 +26,7 @@
 pub mod baselines;
 pub mod boundary;
 mod bvh;
+pub mod conditional;
 pub mod demo;
 pub mod disk;
 pub mod domain;

@@ -2,15 +2,17 @@
 //! closed form with culling (MATH.md §2), the output mixture splatted with the interior mask and
 //! each slit's faces cut apart ([`crate::faces`]) under the rasteriser's error budget, the
 //! image divided by the kernel's unit response ([`Solver`]), and its boundary layer
-//! interpolated along the normal ([`crate::layer`]).
+//! interpolated along the normal ([`crate::layer`]). On the CPU the same sum is splatted by
+//! kernel lobe, without forming the pairs ([`SolveMethod::Conditional`], [`crate::conditional`]).
 
 use crate::boundary::{SpanValues, fit_samples_adaptive, split_by_span};
+use crate::conditional::ConditionalSplat;
 use crate::domain::Domain;
 use crate::faces::{FaceBands, pixel_ids, split_by_face};
 use crate::layer::BoundaryLayer;
 use gilo_core::{CullPolicy, CullStats, GiloError, Mixture, Result, ops};
 use gilo_image::{Image, MaskImage};
-use gilo_raster::render::{Backend, PatchMask, RenderOptions, render_mixture};
+use gilo_raster::render::{Backend, PatchMask, RenderOptions, render_mixture, runs_on_cpu};
 use std::time::Instant;
 
 /// A solve's image and its measurements.
@@ -19,14 +21,17 @@ pub struct Solution {
     /// u over the domain's bounding box (0 outside the domain), normalised and with the boundary
     /// layer as the settings ask.
     pub image: Image,
-    /// The 2D output mixture `K[g]` (neither normalised nor layered: both act on the image).
+    /// The 2D output mixture `K[g]` (neither normalised nor layered: both act on the image);
+    /// empty for [`SolveMethod::Conditional`], which forms no output lobes.
     pub output: Mixture,
     /// The splat id of each output lobe (its kernel lobe's face of a slit, [`crate::faces`]):
     /// a re-render of `output` must use them, with the solve's pixel ids, to keep the cut.
     pub patch_ids: Vec<u32>,
-    /// Culling statistics of the apply.
+    /// Culling statistics of the apply (for [`SolveMethod::Conditional`], only the pair count:
+    /// none is dropped).
     pub stats: CullStats,
-    /// Seconds spent in apply, and in splatting (with the normalisation and the boundary
+    /// Seconds spent in apply (for [`SolveMethod::Conditional`], tabulating each kernel lobe's
+    /// blurred boundary values), and in splatting (with the normalisation and the boundary
     /// layer, when the solve has them).
     pub seconds: (f64, f64),
 }
@@ -39,13 +44,52 @@ pub struct Solution {
 /// culling table).
 pub const DEFAULT_BUDGET: f64 = 1e-4;
 
+/// How a solve evaluates `K[g]`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
+pub enum SolveMethod {
+    /// `conditional` where the splat runs on the CPU path ([`runs_on_cpu`]), `pairs` on a GPU.
+    #[default]
+    Auto,
+    /// The closed-form apply to output lobes, culled, then splatted (the paper's Fig. 8) on the
+    /// settings' backend.
+    Pairs,
+    /// Each kernel lobe's x-marginal splatted with its z-conditional read from a table of the
+    /// blurred boundary values ([`crate::conditional`]): no output lobes, no culling, no budget;
+    /// the CPU only.
+    Conditional,
+}
+
+impl SolveMethod {
+    /// The method a solve on `backend` uses: [`SolveMethod::Auto`] resolved, the others as they are.
+    pub fn resolve(self, backend: Backend) -> Self {
+        match self {
+            Self::Auto if runs_on_cpu(backend) => Self::Conditional,
+            Self::Auto => Self::Pairs,
+            method => method,
+        }
+    }
+
+    /// Its name on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Auto => "auto",
+            Self::Pairs => "pairs",
+            Self::Conditional => "conditional",
+        }
+    }
+}
+
 /// How a solve trades accuracy for speed, and where it splats.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SolveSettings {
-    /// Which (kernel lobe, input lobe) pairs the apply drops ([`CullPolicy`]).
+    /// How `K[g]` is evaluated.
+    pub method: SolveMethod,
+    /// Which (kernel lobe, input lobe) pairs the apply drops ([`CullPolicy`]); pairs only.
     pub cull: CullPolicy,
     /// The rasteriser's global relative L1 budget ε for the output lobes
-    /// ([`gilo_raster::budget`]); `None` keeps every lobe's full footprint (τ = 1e-4 each).
+    /// ([`gilo_raster::budget`]); `None` keeps every lobe's full footprint (τ = 1e-4 each); pairs
+    /// only.
     pub budget: Option<f64>,
     /// Where the rasteriser runs.
     pub backend: Backend,
@@ -68,7 +112,14 @@ impl SolveSettings {
     /// No culling and no budget, normalised, with the boundary layer: the most accurate solve
     /// of the kernel.
     pub fn exact(backend: Backend) -> Self {
-        Self { cull: CullPolicy::NONE, budget: None, backend, normalise: true, boundary_layer: true }
+        Self {
+            method: SolveMethod::Auto,
+            cull: CullPolicy::NONE,
+            budget: None,
+            backend,
+            normalise: true,
+            boundary_layer: true,
+        }
     }
 
     /// Rejects bad culling thresholds and budgets outside (0, 1).
@@ -141,6 +192,8 @@ pub struct Solver<'a> {
     pixel_ids: Vec<u32>,
     /// The boundary layer, when the settings ask for it and the kernel records its reference.
     layer: Option<BoundaryLayer>,
+    /// The kernel prepared for [`SolveMethod::Conditional`].
+    conditional: Option<ConditionalSplat>,
 }
 
 impl<'a> Solver<'a> {
@@ -165,8 +218,24 @@ impl<'a> Solver<'a> {
         } else {
             None
         };
-        let mut solver =
-            Self { kernel, domain, size, settings: *settings, unit: None, interior, faces, pixel_ids, layer };
+        let conditional = match settings.method.resolve(settings.backend) {
+            SolveMethod::Conditional => {
+                Some(ConditionalSplat::new(kernel, domain, &frame, faces.as_ref(), pixel_ids.clone())?)
+            }
+            _ => None,
+        };
+        let mut solver = Self {
+            kernel,
+            domain,
+            size,
+            settings: *settings,
+            unit: None,
+            interior,
+            faces,
+            pixel_ids,
+            layer,
+            conditional,
+        };
         if settings.normalise {
             let start = Instant::now();
             let unit = solver.splat(&unit_values(domain)?)?.image;
@@ -198,6 +267,11 @@ impl<'a> Solver<'a> {
     /// The settings.
     pub fn settings(&self) -> &SolveSettings {
         &self.settings
+    }
+
+    /// How this solver evaluates `K[g]` (the settings' method, resolved).
+    pub fn method(&self) -> SolveMethod {
+        if self.conditional.is_some() { SolveMethod::Conditional } else { SolveMethod::Pairs }
     }
 
     /// Solves for boundary values `g`: `u = Σ_c K_c[g_c]`, span by span (one per boundary curve):
@@ -233,6 +307,19 @@ impl<'a> Solver<'a> {
         let values = SpanValues::new(g, &spans)?;
         let (nx, _) = self.kernel.kernel_split("the Poisson kernel")?;
         let t0 = Instant::now();
+        if let Some(conditional) = &self.conditional {
+            let (image, seconds) = conditional.render(&values)?;
+            let pairs_total = (self.kernel.len() * g.len()) as u64;
+            let stats = CullStats {
+                pairs_total,
+                pairs_evaluated: 0,
+                pairs_kept: 0,
+                dropped_mass_exact: vec![0.0],
+                dropped_mass_bound: vec![0.0],
+            };
+            let output = Mixture::new(nx, 1)?;
+            return Ok(Solution { image, output, patch_ids: Vec::new(), stats, seconds });
+        }
         let mut output = Mixture::new(nx, self.kernel.channels().max(g.channels()))?;
         let mut stats: Option<CullStats> = None;
         let mut patch_ids = Vec::new();

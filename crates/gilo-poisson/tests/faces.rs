@@ -135,7 +135,7 @@ fn a_kernel_fit_on_a_slit_renders_through_the_cut_and_records_its_band() {
         let slicer = kernel_slicer(&d, &reference).unwrap();
         let slice = slicer.slice(3).unwrap();
         assert_eq!(slice.lobe_mask.is_some(), cut, "{name}");
-        let fitter = Fitter::new(&slicer, fit_config(Budget::Lobes(20), 2, 1), Backend::Cpu).unwrap();
+        let fitter = Fitter::new(&slicer, fit_config(Budget::Lobes(20), 2, 1, reference.z_bins), Backend::Cpu).unwrap();
         let (kernel, _) = finish_kernel(&fitter, &d, &reference).unwrap();
         let band = kernel.meta.get(FACE_BAND_KEY).and_then(|v| v.as_f64());
         assert_eq!(band.is_some(), cut, "{name}");

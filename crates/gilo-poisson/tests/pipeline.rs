@@ -9,7 +9,7 @@ use gilo_image::Image;
 use gilo_poisson::boundary::{SpanValues, held_out_cases, lobes_1d};
 use gilo_poisson::domain::ZSpan;
 use gilo_poisson::kernel::{fit_config, fit_kernel, kernel_domain};
-use gilo_poisson::solve::{DEFAULT_BUDGET, SolveSettings, solve};
+use gilo_poisson::solve::{DEFAULT_BUDGET, SolveMethod, SolveSettings, solve};
 use gilo_poisson::{Domain, WosOptions, disk, wos};
 use gilo_raster::render::Backend;
 use std::sync::atomic::AtomicBool;
@@ -30,7 +30,7 @@ fn disk_pipeline_against_the_closed_form() {
     // Pixel averages at 48², solved at 64²: the solve samples between the reference's pixels.
     let opts = WosOptions::for_domain(&domain).with_footprint(Filter::Pixel);
     let reference = gilo_poisson::reference::harmonic_measure_with(&domain, 48, 48, 32, 1000, 1, &opts).unwrap();
-    let config = fit_config(Budget::Lobes(300), 800, 1);
+    let config = fit_config(Budget::Lobes(300), 800, 1, reference.z_bins);
     let (kernel, eval) =
         fit_kernel(&domain, &reference, config, Backend::Cpu, &AtomicBool::new(false), &mut |_| {}).unwrap();
     assert_eq!((kernel.dim(), kernel.out_dim(), kernel.len()), (3, Some(2), 300));
@@ -39,6 +39,7 @@ fn disk_pipeline_against_the_closed_form() {
     let exact = SolveSettings::exact(Backend::Cpu);
     // Culled pairs and the rasteriser's default budget: both must leave the error where it was.
     let fast = SolveSettings {
+        method: SolveMethod::Pairs,
         cull: CullPolicy { mass_eps: Some(1e-6), sigma_k: None },
         budget: Some(DEFAULT_BUDGET),
         ..exact

@@ -86,7 +86,7 @@ fn holed_disk_kernel_solves_constant_and_harmonic_boundary_values() {
     let (res, size) = (32, 32);
     let opts = WosOptions::for_domain(&d).with_footprint(Filter::Pixel);
     let reference = gilo_poisson::reference::harmonic_measure_with(&d, res, res, 48, 1500, 1, &opts).unwrap();
-    let config = fit_config(Budget::Lobes(400), 1000, 1);
+    let config = fit_config(Budget::Lobes(400), 1000, 1, reference.z_bins);
     let (kernel, eval) =
         fit_kernel(&d, &reference, config, Backend::Cpu, &AtomicBool::new(false), &mut |_| {}).unwrap();
     let two_pixels = 2.0 * 2.0 / res as f64;

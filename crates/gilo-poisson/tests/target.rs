@@ -14,7 +14,7 @@ use std::sync::atomic::AtomicBool;
 fn fit(domain: &Domain, reference: &ReferenceVolume, target: f64) -> TargetFit {
     let slicer = kernel_slicer(domain, reference).unwrap();
     let budget = Budget::TargetRelL2 { rel_l2: slice_target(target, reference.noise_rel_l2()), max_lobes: 400 };
-    let first = Fitter::new(&slicer, fit_config(budget, 400, 1), Backend::Cpu).unwrap();
+    let first = Fitter::new(&slicer, fit_config(budget, 400, 1, reference.z_bins), Backend::Cpu).unwrap();
     let target = UnseenTarget { rel_l2: target, max_rounds: 4 };
     let stop = AtomicBool::new(false);
     fit_to_unseen_target(first, &slicer, domain, reference, &target, &mut |_, f| {

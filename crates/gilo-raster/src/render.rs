@@ -61,6 +61,12 @@ fn engine(backend: Backend) -> Result<Engine> {
     }
 }
 
+/// Whether a render on `backend` runs on the CPU path: `cpu`, and `auto` without a hardware GPU
+/// (`gpu` runs on whatever adapter exists, or fails).
+pub fn runs_on_cpu(backend: Backend) -> bool {
+    matches!(engine(backend), Ok(Engine::Cpu))
+}
+
 /// Logs the `auto` backend's fall-back to the CPU path once per process: a fit renders
 /// thousands of times, and a warning per render would flood the log (and fill a piped stderr).
 fn warn_fallback_once(message: &str) {

@@ -3,7 +3,7 @@
 use super::{DomainRun, pct, random_input};
 use crate::boundary::SpanValues;
 use crate::disk;
-use crate::solve::{DEFAULT_BUDGET, SolveSettings};
+use crate::solve::{DEFAULT_BUDGET, SolveMethod, SolveSettings};
 use gilo_core::{CullPolicy, Result};
 use gilo_image::{Image, metrics};
 use gilo_raster::gpu::{Availability, context};
@@ -20,17 +20,22 @@ impl DomainRun<'_> {
         let mask = self.mask(size)?;
         let mass = |eps: f64| CullPolicy { mass_eps: Some(eps), sigma_k: None };
         let cpu = |cull: CullPolicy, budget: Option<f64>| SolveSettings {
+            method: SolveMethod::Pairs,
             cull,
             budget,
             ..SolveSettings::exact(Backend::Cpu)
         };
-        let policies: [(&str, SolveSettings); 6] = [
-            ("none", SolveSettings::exact(Backend::Cpu)),
+        let policies: [(&str, SolveSettings); 7] = [
+            ("none", cpu(CullPolicy::NONE, None)),
             ("mass ≤ 1e-6", cpu(mass(1e-6), None)),
             ("mass ≤ 1e-4", cpu(mass(1e-4), None)),
             ("3σ overlap", cpu(CullPolicy { mass_eps: None, sigma_k: Some(3.0) }, None)),
             ("mass ≤ 1e-6, budget 1e-4 (default)", cpu(mass(1e-6), Some(1e-4))),
             ("mass ≤ 1e-6, budget 1e-3", cpu(mass(1e-6), Some(1e-3))),
+            (
+                "conditional: no pairs (the CPU default)",
+                SolveSettings { method: SolveMethod::Conditional, ..SolveSettings::exact(Backend::Cpu) },
+            ),
         ];
         let exact = if self.is_disk() {
             // 500 narrow lobes: tabulate g finely rather than adapt a quadrature per pixel.
@@ -81,8 +86,13 @@ impl DomainRun<'_> {
     /// measured at that size, so the demo stays within its time budget.
     pub(super) fn timings(&self, page: &mut HtmlPage) -> Result<Value> {
         let cull = CullPolicy { mass_eps: Some(1e-6), sigma_k: None };
-        let settings =
-            |budget: Option<f64>, backend: Backend| SolveSettings { cull, budget, ..SolveSettings::exact(backend) };
+        let settings = |budget: Option<f64>, backend: Backend| SolveSettings {
+            method: SolveMethod::Pairs,
+            cull,
+            budget,
+            ..SolveSettings::exact(backend)
+        };
+        let conditional = SolveSettings { method: SolveMethod::Conditional, ..SolveSettings::exact(Backend::Cpu) };
         let adapter = match context() {
             Availability::Ready(ctx) => Some((ctx.info.name.clone(), ctx.is_software())),
             Availability::Unavailable(why) => {
@@ -96,6 +106,7 @@ impl DomainRun<'_> {
             let budget = Some(DEFAULT_BUDGET);
             let plain = self.solver(size, &settings(None, Backend::Cpu))?;
             let budgeted = self.solver(size, &settings(budget, Backend::Cpu))?;
+            let by_lobe = self.solver(size, &conditional)?;
             // Made at the first GPU run of this size (its unit response is splatted on the GPU too).
             let mut gpu = None;
             for n in [1usize, 10, 100, 500] {
@@ -103,12 +114,14 @@ impl DomainRun<'_> {
                 let runs = if size <= 256 { 3 } else { 1 };
                 let (s, t_cpu) = median_seconds(runs, || plain.solve(&g))?;
                 let (_, t_budget) = median_seconds(runs, || budgeted.solve(&g))?;
+                let (c, t_conditional) = median_seconds(runs, || by_lobe.solve(&g))?;
                 let mut row = vec![
                     n.to_string(),
                     format!("{size}²"),
                     s.output.len().to_string(),
                     format!("{:.2} ms", 1e3 * t_cpu),
                     format!("{:.2} ms ({:.1}×)", 1e3 * t_budget, t_cpu / t_budget),
+                    format!("{:.2} ms ({:.1}×)", 1e3 * t_conditional, t_cpu / t_conditional),
                 ];
                 let mut t_gpu = None;
                 match &adapter {
@@ -130,14 +143,18 @@ impl DomainRun<'_> {
                 }
                 out.push(json!({"input_lobes": n, "size": size, "output_lobes": s.output.len(),
                     "cpu_seconds": t_cpu, "cpu_budget_seconds": t_budget, "budget": DEFAULT_BUDGET,
-                    "apply_seconds": s.seconds.0, "gpu_budget_seconds": t_gpu}));
+                    "apply_seconds": s.seconds.0, "gpu_budget_seconds": t_gpu,
+                    "cpu_conditional_seconds": t_conditional, "conditional_table_seconds": c.seconds.0}));
                 rows.push(row);
             }
         }
         let adapter_name = adapter
             .as_ref()
             .map_or("none".to_string(), |(n, sw)| format!("{n}{}", if *sw { ", software" } else { "" }));
-        page.subheading(&format!("{}: solve time (apply + splat, mass culling 1e-6)", self.name));
+        page.subheading(&format!(
+            "{}: solve time (apply + splat, mass culling 1e-6; the conditional solve splats kernel lobes)",
+            self.name
+        ));
         page.table(
             &[
                 "input lobes",
@@ -145,6 +162,7 @@ impl DomainRun<'_> {
                 "output lobes",
                 "CPU",
                 &format!("CPU, budget {DEFAULT_BUDGET:e}"),
+                "CPU, conditional (no pairs, nothing culled)",
                 &format!("wgpu ({adapter_name}), budget {DEFAULT_BUDGET:e}"),
             ],
             &rows,

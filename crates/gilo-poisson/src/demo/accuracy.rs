@@ -41,7 +41,9 @@ pub struct CaseResult {
     /// Seconds to make that solver (its interior, unit response `K[1]` and boundary layer), once
     /// for every case.
     pub setup_seconds: f64,
-    /// Output lobes of our solve.
+    /// How our solve evaluated `K[g]` ([`crate::solve::SolveMethod::name`]).
+    pub method: &'static str,
+    /// Output lobes of our solve (0 for the conditional solve, which forms none).
     pub output_lobes: usize,
     /// The WoS sweep, fewest walks first.
     pub wos: Vec<WosPoint>,
@@ -137,6 +139,7 @@ impl DomainRun<'_> {
                 reference_seconds: r.seconds,
                 solve_seconds: t_ours,
                 setup_seconds,
+                method: solver.method().name(),
                 output_lobes: ours.output.len(),
                 wos: sweep,
                 wos_walks_for_equal_error: walks_equal,
