@@ -66,7 +66,7 @@ pub struct InverseArgs {
 /// `gilo poisson reference`.
 #[derive(Args)]
 pub struct ReferenceArgs {
-    /// Built-in domain (disk, square, occluder, open-curve, star) or a domain JSON file.
+    /// Built-in domain (disk, square, occluder, open-curve, star, octopus) or a domain JSON file.
     #[arg(long)]
     domain: String,
     /// Pixels per side of the reference grid over the domain's bounding box. The defaults of
@@ -427,10 +427,10 @@ pub fn run(cmd: PoissonCommand) -> Result<(), GiloError> {
             let unit_seconds = solver.unit_response().map(|(_, t)| t);
             let layer = solver
                 .boundary_layer()
-                .map(|l| json!({"pixels": l.len(), "by_line": l.linear(), "left_as_solved": l.skipped()}));
+                .map(|l| json!({"pixels": l.len(), "by_line": l.linear(), "across_gap": l.gaps(), "left_as_solved": l.skipped()}));
             println!(
                 "{}",
-                json!({"method": solver.method().name(), "output_lobes": s.output.len(),
+                json!({"method": solver.method_for(&g).name(), "output_lobes": s.output.len(),
                        "cull": s.stats.to_json(&settings.cull), "budget": settings.budget,
                        "seconds_apply": s.seconds.0, "seconds_splat": s.seconds.1,
                        "seconds_unit_response_once": unit_seconds, "boundary_layer": layer})

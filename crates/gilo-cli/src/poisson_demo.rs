@@ -1,12 +1,15 @@
 //! `gilo poisson demo`: the Poisson experiment of [`gilo_poisson::demo`] on `disk`, `star`,
-//! `occluder` (a square with a slanted bar inside: two curves) and `open-curve` (a slit)
+//! `occluder` (a square with a slanted bar inside: two curves), `open-curve` (a slit) and
+//! `octopus` (curled arms that taper below a pixel, the paper's timing shape)
 //! with the shipped kernels (or refitted ones), written as `report.html` + `report.json`.
 
 use clap::Args;
 use gilo_core::{GiloError, Mixture};
 use gilo_poisson::Domain;
 use gilo_poisson::demo::{DemoConfig, DomainRun, Step};
-use gilo_poisson::kernel::{COMPLEX_RECIPE, DISK_RECIPE, KernelRecipe, OPEN_CURVE_RECIPE, STAR_RECIPE, make_kernel};
+use gilo_poisson::kernel::{
+    COMPLEX_RECIPE, DISK_RECIPE, KernelRecipe, OCTOPUS_RECIPE, OPEN_CURVE_RECIPE, STAR_RECIPE, make_kernel,
+};
 use gilo_report::{HtmlPage, write_json};
 use indicatif::ProgressBar;
 use serde_json::{Value, json};
@@ -17,13 +20,15 @@ const DISK_KERNEL: &[u8] = include_bytes!("../data/poisson_disk_kernel.safetenso
 const STAR_KERNEL: &[u8] = include_bytes!("../data/poisson_star_kernel.safetensors");
 const OCCLUDER_KERNEL: &[u8] = include_bytes!("../data/poisson_occluder_kernel.safetensors");
 const OPEN_CURVE_KERNEL: &[u8] = include_bytes!("../data/poisson_open-curve_kernel.safetensors");
+const OCTOPUS_KERNEL: &[u8] = include_bytes!("../data/poisson_octopus_kernel.safetensors");
 
 /// The built-in domains of the demo, their shipped kernels and the recipes that made them.
-pub(crate) const DOMAINS: [(&str, &[u8], KernelRecipe); 4] = [
+pub(crate) const DOMAINS: [(&str, &[u8], KernelRecipe); 5] = [
     ("disk", DISK_KERNEL, DISK_RECIPE),
     ("star", STAR_KERNEL, STAR_RECIPE),
     ("occluder", OCCLUDER_KERNEL, COMPLEX_RECIPE),
     ("open-curve", OPEN_CURVE_KERNEL, OPEN_CURVE_RECIPE),
+    ("octopus", OCTOPUS_KERNEL, OCTOPUS_RECIPE),
 ];
 
 /// Options of `gilo poisson demo`.
@@ -50,7 +55,8 @@ pub struct PoissonDemoArgs {
     /// baselines (default: all; they run once each, in that order).
     #[arg(long, value_delimiter = ',', value_parser = parse_step)]
     steps: Vec<Step>,
-    /// The domains to run, comma-separated, of disk, star, occluder and open-curve (default: all).
+    /// The domains to run, comma-separated, of disk, star, occluder, open-curve and octopus
+    /// (default: all).
     #[arg(long, value_delimiter = ',', value_parser = parse_domain)]
     domains: Vec<String>,
 }

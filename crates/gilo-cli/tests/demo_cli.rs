@@ -47,9 +47,9 @@ fn demo_page_references_images_and_plots_that_parse() {
 
     let images = sources(&html);
     // Five images per case, three cases per domain, two domains; three harmonic error maps per
-    // domain, four domains, and the slit angle's on the open curve; three PRT lightmaps; the
+    // domain, five domains, and the slit angle's on the open curve; three PRT lightmaps; the
     // spectral swatches, and the spectral render (reference, HWSS, FWD).
-    assert_eq!(images.len(), 5 * 3 * 2 + 3 * 4 + 1 + 3 + 1 + 3, "{images:?}");
+    assert_eq!(images.len(), 5 * 3 * 2 + 3 * 5 + 1 + 3 + 1 + 3, "{images:?}");
     for src in &images {
         let image = gilo_image::Image::read(&d.join(src)).unwrap_or_else(|e| panic!("{src}: {e}"));
         assert!(image.width > 0 && image.height > 0 && image.data.iter().all(|v| v.is_finite()), "{src}");
@@ -75,7 +75,7 @@ fn demo_page_references_images_and_plots_that_parse() {
             assert!(case["equal_error_time_ratio"].as_f64().unwrap().is_finite(), "{domain}: {case}");
         }
     }
-    for domain in ["disk", "star", "occluder", "open-curve"] {
+    for domain in ["disk", "star", "occluder", "open-curve", "octopus"] {
         let rows = report["poisson"]["harmonic"][domain].as_array().unwrap();
         assert_eq!(rows.len(), if domain == "open-curve" { 4 } else { 3 }, "{domain}");
         for row in rows {

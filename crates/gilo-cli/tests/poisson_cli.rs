@@ -92,13 +92,13 @@ fn every_poisson_subcommand_runs_end_to_end() {
         (0..64).map(|k| format!("{},{}\n", k as f64 / 64.0, (k as f64 / 10.0).sin())).collect::<String>(),
     )
     .unwrap();
-    // On the CPU the default method is the conditional solve, which forms no output lobes.
+    // The conditional solve forms no output lobes; `auto` picks by the input's lobe count.
     let cases = [
-        (&boundary, &[][..], "conditional"),
-        (&csv, &["--method", "pairs", "--cull-mass", "1e-6"][..], "pairs"),
-        (&csv, &["--no-boundary-layer"][..], "conditional"),
+        (&boundary, &["--method", "conditional"][..], Some("conditional")),
+        (&csv, &["--method", "pairs", "--cull-mass", "1e-6"][..], Some("pairs")),
+        (&csv, &["--no-boundary-layer"][..], None),
     ];
-    for (b, extra, method) in cases {
+    for (b, extra, expected) in cases {
         let out = path(&d, "u.exr");
         let mut args = vec![
             "poisson",
@@ -116,7 +116,8 @@ fn every_poisson_subcommand_runs_end_to_end() {
         ];
         args.extend(extra);
         let s = json(&gilo(&args));
-        assert_eq!(s["method"], method, "{s}");
+        let method = s["method"].as_str().unwrap();
+        assert!(expected.is_none_or(|m| m == method) && ["pairs", "conditional"].contains(&method), "{s}");
         assert_eq!(s["output_lobes"].as_u64().unwrap() > 0, method == "pairs", "{s}");
         assert!(Path::new(&out).exists() && d.join("u.png").exists());
         // The fitted kernel records its reference grid, so its solves have a boundary layer.
@@ -237,20 +238,24 @@ const SLIT_ANGLE_BOUNDS: (f64, f64) = (0.036, 0.045);
 /// solve (`u = K[g] / K[1]`, the default), each a little above what was measured, and for the
 /// kernel's own unit response `K[1]` (unnormalised, f ≡ 1), which guards the fit itself.
 /// Normalised, measured: disk 0.3–1.1% over the interior, occluder 0.4–1.3%, open-curve
-/// 0.4–1.9% (its kernel fitted with two-faced slits, cut in the splat; 2.0% on Re (x+iy)³
-/// beyond the inset, guarded at 2.5%) and star 0.4–1.3% (its kernel fitted to
-/// 256 z bins at 128²; the 128-bin one at 64² read 0.4–2.9%), all within the 2%. Beyond
-/// the inset the star reads 0.6–7.9%: its x² − y² is small in the body, where the arms meet,
-/// and is guarded at 8.5%. Unnormalised the same kernels read 1.7–2.8%, 4.6% (star), 2.4–3.6%
-/// and 3.3%.
+/// 0.3–1.8% (its kernel fitted with two-faced slits, cut in the splat; 2.0% on Re (x+iy)³
+/// beyond the inset, guarded at 2.5%) and star 0.3–0.6% (its kernel fitted to 256 z bins at
+/// 128² at 16 slices a step; 0.3–1.2% at 8, and the 128-bin one at 64² read 0.4–2.9%), all
+/// within the 2%. Beyond the inset the star reads 0.5–3.7%: its x² − y² is small in the
+/// body, where the arms meet (7.9% at 8 slices a step), and is guarded at 4.5%. The octopus
+/// (1200 lobes at 64²) reads 0.2–0.5% (1.7% beyond the inset), its tapering arm tips bridged by
+/// the boundary layer's gaps (25–34% without the layer). Unnormalised the same kernels read
+/// 1.6–2.8%, 3.3% (star), 2.5%, 3.3% and 18% (the octopus, in the tips the kernel cannot
+/// resolve; 2.4% beyond the inset).
 #[test]
 fn shipped_kernels_against_exact_harmonic_solutions() {
     // (domain, normalised inset bound, normalised interior bound, unit-response inset, interior)
     let cases = [
         ("disk", 0.02, 0.02, 0.02, 0.04),
-        ("star", 0.085, 0.02, 0.035, 0.06),
+        ("star", 0.045, 0.02, 0.035, 0.04),
         ("occluder", 0.02, 0.02, 0.025, 0.045),
         ("open-curve", 0.025, 0.02, 0.025, 0.04),
+        ("octopus", 0.02, 0.02, 0.03, 0.2),
     ];
     for (name, inset_bound, all_bound, unit_inset, unit_all) in cases {
         let file = Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("data/poisson_{name}_kernel.safetensors"));
@@ -316,7 +321,7 @@ fn demo_writes_a_complete_report() {
     let summary = json(&o);
     assert!(summary["seconds"].as_f64().unwrap() > 0.0);
     let report: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("report.json")).unwrap()).unwrap();
-    for domain in ["disk", "star", "occluder", "open-curve"] {
+    for domain in ["disk", "star", "occluder", "open-curve", "octopus"] {
         let r = &report[domain];
         let accuracy = r["accuracy"].as_array().unwrap();
         // The slit's two faces get a case of their own.

@@ -26,7 +26,8 @@
 //! parallel over bands of rows and in kernel order within a pixel, so the same bits every run.
 //!
 //! Culling and the rasteriser's budget do not apply: no pair is dropped. The inputs of a table
-//! entry are those within [`INPUT_REACH`] standard deviations of it. The CPU only; the wgpu
+//! entry are those within [`INPUT_REACH`] standard deviations of it, and a kernel lobe that no
+//! input reaches is not splatted (it adds exactly 0), so a few narrow inputs splat few lobes. The CPU only; the wgpu
 //! path splats pairs.
 
 use crate::boundary::{SpanValues, split_by_span};
@@ -76,7 +77,7 @@ struct ConditionalLobe {
     half_range: f64,
 }
 
-/// A lobe's `G` and `G'` at `lo + i·step`.
+/// A lobe's `G` and `G'` at `lo + i·step`; no entries when no input reaches the lobe.
 #[derive(Debug, Clone)]
 struct Table {
     lo: f64,
@@ -129,6 +130,7 @@ impl SortedInput {
         let lo = mid - half - step;
         let n = ((2.0 * (half + step) / step).ceil() as usize + 1).max(2);
         let mut values = vec![[0.0f64; 2]; n];
+        let mut reached = false;
         for &(m, var, v) in near {
             let total = var + s2;
             let r = INPUT_REACH * total.sqrt();
@@ -137,6 +139,7 @@ impl SortedInput {
             if i1 < i0 as isize {
                 continue;
             }
+            reached = true;
             let d0 = lo + i0 as f64 * step - m;
             let mut e = v * (-0.5 * d0 * d0 / total).exp() / (std::f64::consts::TAU * total).sqrt();
             let mut ratio = (-(2.0 * d0 * step + step * step) / (2.0 * total)).exp();
@@ -148,6 +151,9 @@ impl SortedInput {
                 e *= ratio;
                 ratio *= decay;
             }
+        }
+        if !reached {
+            values.clear();
         }
         Table { lo, step, values }
     }
@@ -236,7 +242,10 @@ impl ConditionalSplat {
             let j_start = band as u32 * BAND_ROWS;
             let mut acc = vec![0.0f64; rows.len()];
             for &k in &self.bands[band] {
-                self.splat_lobe(&self.lobes[k as usize], &tables[k as usize], j_start, &mut acc);
+                // A lobe no input reaches adds exactly 0.
+                if !tables[k as usize].values.is_empty() {
+                    self.splat_lobe(&self.lobes[k as usize], &tables[k as usize], j_start, &mut acc);
+                }
             }
             for (out, v) in rows.iter_mut().zip(&acc) {
                 *out = *v as f32;

@@ -136,6 +136,12 @@ pub const COMPLEX_RECIPE: KernelRecipe = KernelRecipe { res: 64, ..DISK_RECIPE }
 /// 1.9%; it was not kept.
 pub const OPEN_CURVE_RECIPE: KernelRecipe = KernelRecipe { lobes: 3000, ..COMPLEX_RECIPE };
 
+/// The recipe of the `octopus` kernel shipped with `gilo poisson demo`: the CLI defaults at
+/// `--res 64` and `--gaussians 1200` (512 z bins for its L²/A of 345, so 32 slices a step). The
+/// curled arms taper below a reference pixel, where no kernel fitted on the grid resolves the
+/// harmonic measure; the solve's boundary layer bridges them ([`crate::layer`]'s gaps).
+pub const OCTOPUS_RECIPE: KernelRecipe = KernelRecipe { res: 64, z_bins: 512, ..DISK_RECIPE };
+
 /// Makes a kernel by `recipe`: the WoS reference, then [`fit_kernel`] with [`fit_config`].
 pub fn make_kernel(
     domain: &crate::domain::Domain,

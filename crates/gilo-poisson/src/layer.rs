@@ -24,9 +24,20 @@
 //! A probe is unusable when its four bilinear taps are not all interior pixels outside the
 //! layer, when some boundary lies within `0.95 t` of it (a thin arm, a corner), or when some
 //! boundary crosses the segment from `x` to it (a wall at a shallow angle). Then the line
-//! through `(0, g(z*))` and the first probe is used when only the second is unusable, and the
-//! pixel is left as the kernel gives it when the first is; so the layer never reads a corrected
-//! value or the far side of a slit. Pixels whose closest point is a slit's tip are left too.
+//! through `(0, g(z*))` and the first probe is used when only the second is unusable. When the
+//! first is unusable and the ray from `x` along `n` meets a far wall within `2 t₁` of `p*` (a
+//! gap: a thin arm, a narrow channel; found by sphere tracing, so the segment between the walls
+//! lies inside the domain), u is the line between `g(z*)` and g at that wall, `z_far` being the
+//! face the ray meets. Otherwise the pixel is left as the kernel gives it. So the layer never
+//! reads a corrected value or the far side of a slit. Pixels whose closest point (or far wall)
+//! is a slit's tip are left too.
+//!
+//! The gap's line matters where a domain is thinner than a few reference pixels, where no probe
+//! fits and the kernel cannot resolve the harmonic measure: on a quick octopus kernel (64², 1200
+//! lobes) at 128², 1172 of 2180 layer pixels were left, and the interior rel L2 on x² − y²,
+//! Re (x+iy)³ and eˣ cos y read 14 / 22 / 9.5%, worst pixel 100% of the peak; across the gaps it
+//! reads 0.57 / 0.59 / 0.22%. On the shipped star it took x² − y² from 0.57% to 0.41% (worst
+//! pixel 2.1% → 0.7%); the other kernels leave almost no pixel to it.
 //!
 //! The layer needs a normalised solve (the probes' u must be the solution, not the raw
 //! `K[g]`), so [`crate::Solver`] builds it only when the settings normalise.
@@ -68,13 +79,56 @@ pub fn layer_width(bbox: [f64; 4], width: u32, height: u32) -> f64 {
     ((x1 - x0) / f64::from(width)).max((y1 - y0) / f64::from(height))
 }
 
-/// One corrected pixel: `u[pixel] = weight_g · g(z) + Σ weight · image[tap]`.
+/// One corrected pixel: `u[pixel] = weight_g · g(z) + weight_far · g(z_far) + Σ weight · image[tap]`
+/// (`weight_far` is 0 but across a gap).
 #[derive(Debug, Clone, Copy)]
 struct LayerPixel {
     pixel: u32,
     z: f64,
     weight_g: f64,
+    z_far: f64,
+    weight_far: f64,
     taps: [(u32, f64); 8],
+}
+
+/// How a layer pixel is interpolated along its normal.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Interpolation {
+    /// The quadratic through g and two probes.
+    Quadratic,
+    /// The line through g and the first probe.
+    Line,
+    /// The line between g at the two walls of a gap narrower than the first probe's distance.
+    Gap,
+}
+
+/// Sphere tracing stops this close to the far wall of a gap (pixels).
+const GAP_HIT_PIXELS: f64 = 1e-3;
+
+/// Sphere-tracing steps to the far wall of a gap, at most.
+const GAP_STEPS: usize = 64;
+
+/// The far wall of a gap: the first boundary point along the ray `x + s n` (`s > 0`) within
+/// `limit`, by sphere tracing (each step is the distance to the boundary, so no wall is passed)
+/// until the boundary is nearer than `eps`. Returns `s` and the closest boundary point of the last
+/// step, which lies on `x`'s side of the far wall (so a slit's face is the one `x` sees).
+fn far_wall(
+    domain: &Domain,
+    x: [f64; 2],
+    n: [f64; 2],
+    limit: f64,
+    eps: f64,
+) -> Option<(f64, crate::domain::BoundaryPoint)> {
+    let mut s = 0.0;
+    for _ in 0..GAP_STEPS {
+        let y = [x[0] + s * n[0], x[1] + s * n[1]];
+        let b = domain.closest_point_if_within(y, limit - s)?;
+        if b.distance < eps {
+            return Some((s, b));
+        }
+        s += b.distance;
+    }
+    None
 }
 
 /// The layer of one solve size: which pixels it corrects and how (module docs).
@@ -86,6 +140,9 @@ pub struct BoundaryLayer {
     skipped: usize,
     /// Corrected pixels whose second probe was unusable: the line through the first.
     linear: usize,
+    /// Corrected pixels whose first probe was unusable for a wall nearer than it along the
+    /// normal: the line between g at the two walls.
+    gaps: usize,
 }
 
 impl BoundaryLayer {
@@ -101,14 +158,17 @@ impl BoundaryLayer {
             .collect();
         let outside_layer = |i: usize| interior[i] && near[i].is_none_or(|b| b.distance >= width);
         let tips = slit_tips(domain);
-        // A corrected pixel, and whether it is the line through the first probe alone.
-        let layer_pixel = |i: usize, b: &crate::domain::BoundaryPoint| -> Option<(LayerPixel, bool)> {
-            if tips.iter().any(|&(curve, z)| curve == b.curve && (b.z - z).abs() < TIP_Z) {
+        // A corrected pixel, and how it is interpolated.
+        let layer_pixel = |i: usize, b: &crate::domain::BoundaryPoint| -> Option<(LayerPixel, Interpolation)> {
+            let at_tip = |c: usize, z: f64| tips.iter().any(|&(curve, tip)| curve == c && (z - tip).abs() < TIP_Z);
+            if at_tip(b.curve, b.z) {
                 return None;
             }
             let d = b.distance;
+            let plain =
+                LayerPixel { pixel: i as u32, z: b.z, weight_g: 1.0, z_far: 0.0, weight_far: 0.0, taps: [(0, 0.0); 8] };
             if d <= ON_BOUNDARY * pixel {
-                return Some((LayerPixel { pixel: i as u32, z: b.z, weight_g: 1.0, taps: [(0, 0.0); 8] }, false));
+                return Some((plain, Interpolation::Quadratic));
             }
             let x = frame.centre_of(i);
             let n = [(x[0] - b.point[0]) / d, (x[1] - b.point[1]) / d];
@@ -122,29 +182,44 @@ impl BoundaryLayer {
                     && domain.closest_point_if_within(along(0.5 * (d + t)), 0.5 * (t - d)).is_none();
                 bilinear_taps(frame, p).filter(|taps| clear && taps.iter().all(|&(k, _)| outside_layer(k as usize)))
             };
-            // The quadratic through two probes, else the line through the nearer one.
-            let (weight_g, probes, linear) = match (probe_taps(t1)?, probe_taps(t2)) {
-                (a, Some(c)) => {
-                    let [l0, l1, l2] = lagrange_weights(d, [0.0, t1, t2]);
-                    (l0, [(a, l1), (c, l2)], false)
+            let Some(a) = probe_taps(t1) else {
+                // A gap at most twice the first probe's distance wide (a thin arm, a slit's
+                // side): the line between the two walls' values through x, which lies between
+                // them on a segment inside the domain.
+                let (s, far) = far_wall(domain, x, n, 2.0 * t1 - d, GAP_HIT_PIXELS * pixel)?;
+                if at_tip(far.curve, far.z) {
+                    return None;
                 }
-                (a, None) => (1.0 - d / t1, [(a, d / t1), (a, 0.0)], true),
+                let (near_w, far_w) = (s / (d + s), d / (d + s));
+                return Some((
+                    LayerPixel { weight_g: near_w, z_far: far.z, weight_far: far_w, ..plain },
+                    Interpolation::Gap,
+                ));
+            };
+            // The quadratic through two probes, else the line through the nearer one.
+            let (weight_g, probes, kind) = match probe_taps(t2) {
+                Some(c) => {
+                    let [l0, l1, l2] = lagrange_weights(d, [0.0, t1, t2]);
+                    (l0, [(a, l1), (c, l2)], Interpolation::Quadratic)
+                }
+                None => (1.0 - d / t1, [(a, d / t1), (a, 0.0)], Interpolation::Line),
             };
             let mut taps = [(0u32, 0.0f64); 8];
             for (slot, (tap, w)) in taps.iter_mut().zip(probes.iter().flat_map(|(t, l)| t.map(|(k, w)| (k, l * w)))) {
                 *slot = (tap, w);
             }
-            Some((LayerPixel { pixel: i as u32, z: b.z, weight_g, taps }, linear))
+            Some((LayerPixel { weight_g, taps, ..plain }, kind))
         };
-        let in_layer: Vec<Option<(LayerPixel, bool)>> = near
+        let in_layer: Vec<Option<(LayerPixel, Interpolation)>> = near
             .par_iter()
             .enumerate()
             .filter_map(|(i, b)| b.filter(|b| b.distance < width).map(|b| layer_pixel(i, &b)))
             .collect();
         let skipped = in_layer.iter().filter(|p| p.is_none()).count();
-        let linear = in_layer.iter().flatten().filter(|(_, linear)| *linear).count();
+        let count = |kind: Interpolation| in_layer.iter().flatten().filter(|(_, k)| *k == kind).count();
+        let (linear, gaps) = (count(Interpolation::Line), count(Interpolation::Gap));
         let pixels = in_layer.into_iter().flatten().map(|(p, _)| p).collect();
-        Self { pixels, skipped, linear }
+        Self { pixels, skipped, linear, gaps }
     }
 
     /// The layer of `kernel` on `domain` over `frame`: its width is one pixel of the kernel's
@@ -182,6 +257,12 @@ impl BoundaryLayer {
         self.linear
     }
 
+    /// Corrected pixels in a gap narrower than the first probe's distance, so u is the line
+    /// between g at the two walls (module docs).
+    pub fn gaps(&self) -> usize {
+        self.gaps
+    }
+
     /// Replaces the layer's pixels of the one-channel `image` (a solve of the boundary values
     /// `g(z)`) by their normal interpolation. Every tap lies outside the layer, so the order of
     /// the pixels does not matter.
@@ -192,7 +273,8 @@ impl BoundaryLayer {
             .map(|p| {
                 let taps = p.taps.iter().filter(|&&(_, w)| w != 0.0);
                 let far: f64 = taps.map(|&(k, w)| w * f64::from(image.data[k as usize])).sum();
-                (p.weight_g * g(p.z) + far) as f32
+                let across = if p.weight_far != 0.0 { p.weight_far * g(p.z_far) } else { 0.0 };
+                (p.weight_g * g(p.z) + across + far) as f32
             })
             .collect();
         for (p, v) in self.pixels.iter().zip(corrected) {

@@ -48,7 +48,8 @@ pub const DEFAULT_BUDGET: f64 = 1e-4;
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 #[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
 pub enum SolveMethod {
-    /// `conditional` where the splat runs on the CPU path ([`runs_on_cpu`]), `pairs` on a GPU.
+    /// Where the splat runs on the CPU path ([`runs_on_cpu`]), `conditional` for boundary values
+    /// of at least [`AUTO_CONDITIONAL_LOBES`] lobes and `pairs` for fewer; `pairs` on a GPU.
     #[default]
     Auto,
     /// The closed-form apply to output lobes, culled, then splatted (the paper's Fig. 8) on the
@@ -56,17 +57,26 @@ pub enum SolveMethod {
     Pairs,
     /// Each kernel lobe's x-marginal splatted with its z-conditional read from a table of the
     /// blurred boundary values ([`crate::conditional`]): no output lobes, no culling, no budget;
-    /// the CPU only.
+    /// the CPU only (also when the settings' backend is a GPU).
     Conditional,
 }
 
+/// [`SolveMethod::Auto`] on the CPU takes the conditional solve from this many input lobes. Few
+/// narrow inputs keep few, small output lobes after culling, while the conditional solve splats
+/// the whole x-marginal of every kernel lobe they reach. Measured on the shipped star and octopus
+/// (one run, CPU, mass culling 1e-6 for the pairs; the demo's timing table): at 128² the
+/// conditional solve was 1.2× slower for 1 input lobe and 1.1–1.8× faster from 10; at 512² it was
+/// 2.4–2.7× slower for 1 and 1.6–1.7× for 10, and 3–11× faster for 100 and 500.
+pub const AUTO_CONDITIONAL_LOBES: usize = 32;
+
 impl SolveMethod {
-    /// The method a solve on `backend` uses: [`SolveMethod::Auto`] resolved, the others as they are.
-    pub fn resolve(self, backend: Backend) -> Self {
+    /// Whether a solve by `self` on `backend` may use the conditional solve (always for
+    /// [`SolveMethod::Conditional`]; for [`SolveMethod::Auto`] on the CPU path).
+    fn may_condition(self, backend: Backend) -> bool {
         match self {
-            Self::Auto if runs_on_cpu(backend) => Self::Conditional,
-            Self::Auto => Self::Pairs,
-            method => method,
+            Self::Auto => runs_on_cpu(backend),
+            Self::Pairs => false,
+            Self::Conditional => true,
         }
     }
 
@@ -218,11 +228,10 @@ impl<'a> Solver<'a> {
         } else {
             None
         };
-        let conditional = match settings.method.resolve(settings.backend) {
-            SolveMethod::Conditional => {
-                Some(ConditionalSplat::new(kernel, domain, &frame, faces.as_ref(), pixel_ids.clone())?)
-            }
-            _ => None,
+        let conditional = if settings.method.may_condition(settings.backend) {
+            Some(ConditionalSplat::new(kernel, domain, &frame, faces.as_ref(), pixel_ids.clone())?)
+        } else {
+            None
         };
         let mut solver = Self {
             kernel,
@@ -269,9 +278,14 @@ impl<'a> Solver<'a> {
         &self.settings
     }
 
-    /// How this solver evaluates `K[g]` (the settings' method, resolved).
-    pub fn method(&self) -> SolveMethod {
-        if self.conditional.is_some() { SolveMethod::Conditional } else { SolveMethod::Pairs }
+    /// How this solver evaluates `K[g]` for boundary values `g` (the settings' method, resolved
+    /// for the backend and, for [`SolveMethod::Auto`], for `g`'s lobe count).
+    pub fn method_for(&self, g: &Mixture) -> SolveMethod {
+        match (&self.conditional, self.settings.method) {
+            (None, _) => SolveMethod::Pairs,
+            (Some(_), SolveMethod::Auto) if g.len() < AUTO_CONDITIONAL_LOBES => SolveMethod::Pairs,
+            (Some(_), _) => SolveMethod::Conditional,
+        }
     }
 
     /// Solves for boundary values `g`: `u = Σ_c K_c[g_c]`, span by span (one per boundary curve):
@@ -307,7 +321,7 @@ impl<'a> Solver<'a> {
         let values = SpanValues::new(g, &spans)?;
         let (nx, _) = self.kernel.kernel_split("the Poisson kernel")?;
         let t0 = Instant::now();
-        if let Some(conditional) = &self.conditional {
+        if let (Some(conditional), SolveMethod::Conditional) = (&self.conditional, self.method_for(g)) {
             let (image, seconds) = conditional.render(&values)?;
             let pairs_total = (self.kernel.len() * g.len()) as u64;
             let stats = CullStats {

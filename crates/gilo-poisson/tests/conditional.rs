@@ -26,18 +26,24 @@ fn spikes() -> Mixture {
     g
 }
 
+/// The unnormalised solve without the boundary layer, by pairs and conditionally, so that nothing
+/// hides a difference.
+fn raw_pairs_and_conditional() -> (SolveSettings, SolveSettings) {
+    let pairs = SolveSettings {
+        method: SolveMethod::Pairs,
+        normalise: false,
+        boundary_layer: false,
+        ..SolveSettings::exact(Backend::Cpu)
+    };
+    (pairs, SolveSettings { method: SolveMethod::Conditional, ..pairs })
+}
+
 #[test]
 fn conditional_solve_matches_the_pairs_it_sums() {
     for name in ["disk", "star", "occluder", "open-curve"] {
         let kernel = shipped(name);
         let domain = Domain::builtin(name).unwrap();
-        let pairs = SolveSettings {
-            method: SolveMethod::Pairs,
-            normalise: false,
-            boundary_layer: false,
-            ..SolveSettings::exact(Backend::Cpu)
-        };
-        let conditional = SolveSettings { method: SolveMethod::Conditional, ..pairs };
+        let (pairs, conditional) = raw_pairs_and_conditional();
         let size = (97, 83);
         let a = Solver::new(&kernel, &domain, size, &pairs).unwrap();
         let b = Solver::new(&kernel, &domain, size, &conditional).unwrap();
@@ -108,13 +114,7 @@ fn conditional_solve_handles_hard_lobes() {
     lobe(&mut kernel, 0.4, [40.0, 40.0, 0.5], 0.1, 0.1, 0.1, 0.0);
     kernel.set_out_dim(Some(2)).unwrap();
     let domain = Domain::builtin("square").unwrap();
-    let pairs = SolveSettings {
-        method: SolveMethod::Pairs,
-        normalise: false,
-        boundary_layer: false,
-        ..SolveSettings::exact(Backend::Cpu)
-    };
-    let conditional = SolveSettings { method: SolveMethod::Conditional, ..pairs };
+    let (pairs, conditional) = raw_pairs_and_conditional();
     let a = Solver::new(&kernel, &domain, (64, 48), &pairs).unwrap();
     let b = Solver::new(&kernel, &domain, (64, 48), &conditional).unwrap();
     for (case, g) in [("500 random lobes", random_input(500, 3).unwrap()), ("spikes", spikes())] {

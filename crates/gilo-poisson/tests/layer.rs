@@ -167,32 +167,46 @@ fn the_layer_never_reads_past_a_wall_across_its_normal_and_takes_boundary_values
     }
 }
 
-/// A channel 6 pixels high: a pixel by one wall finds its first probe (2.5 pixels out) clear of
-/// the other wall and its second (3.5 out) too close to it, so it takes the line through the
-/// first. A function linear across the channel is rebuilt exactly by that line.
+/// Narrow channels, where a function linear across the channel must be rebuilt exactly.
+/// - 6 pixels high: a pixel by one wall finds its first probe (2.5 pixels out) clear of the other
+///   wall and its second (3.5 out) too close to it, so it takes the line through the first.
+/// - 3 pixels high: the first probe is too close to the other wall too, so the pixel takes the
+///   line between the two walls' values (a gap). Only the two end columns may be left, whose
+///   closest wall is a channel's end.
 #[test]
-fn the_layer_falls_back_to_the_line_through_the_first_probe_in_a_narrow_channel() {
+fn the_layer_falls_back_to_lines_in_narrow_channels() {
     let (size, px) = (64u32, 2.0 / 64.0);
-    // The bounding box is the channel's: y from 0 to 6 pixels, over 64 × 4 pixels of 2/64.
-    let top = 6.0 * px;
-    let json = format!(r#"{{"curves": [{{"points": [[-1, 0], [1, 0], [1, {top}], [-1, {top}]], "closed": true}}]}}"#);
-    let domain = Domain::from_json_str(&json).unwrap();
-    let frame = domain.grid(size, 6).unwrap();
-    let interior = domain.interior(&frame);
-    let layer = BoundaryLayer::new(&domain, &frame, &interior, px);
-    println!("{} corrected, {} by the line, {} left", layer.len(), layer.linear(), layer.skipped());
-    assert!(layer.linear() >= size as usize, "{} pixels by the line", layer.linear());
-    let u = |p: [f64; 2]| 0.3 + 2.0 * p[1] - 0.5 * p[0];
-    let mut image = gilo_image::Image::zeros(size, 6, 1);
-    for (i, v) in image.data.iter_mut().enumerate() {
-        *v = u(frame.centre_of(i)) as f32;
-    }
-    let exact = image.clone();
-    for i in layer.corrected_pixels() {
-        image.data[i] = GARBAGE;
-    }
-    layer.apply(&mut image, &|z| u(domain.point_at(z)));
-    for i in layer.corrected_pixels() {
-        assert!((image.data[i] - exact.data[i]).abs() < 1e-5, "pixel {i}: {} for {}", image.data[i], exact.data[i]);
+    for rows in [6u32, 3] {
+        // The bounding box is the channel's: y from 0 to `rows` pixels of 2/64, over 64 columns.
+        let top = f64::from(rows) * px;
+        let json =
+            format!(r#"{{"curves": [{{"points": [[-1, 0], [1, 0], [1, {top}], [-1, {top}]], "closed": true}}]}}"#);
+        let domain = Domain::from_json_str(&json).unwrap();
+        let frame = domain.grid(size, rows).unwrap();
+        let interior = domain.interior(&frame);
+        let layer = BoundaryLayer::new(&domain, &frame, &interior, px);
+        println!(
+            "{rows} rows: {} corrected, {} by the line, {} across the gap, {} left",
+            layer.len(),
+            layer.linear(),
+            layer.gaps(),
+            layer.skipped()
+        );
+        let by_kind = if rows == 6 { layer.linear() } else { layer.gaps() };
+        assert!(by_kind >= size as usize, "{rows} rows: {by_kind} pixels by the expected line");
+        assert!(layer.skipped() <= 2 * rows as usize, "{rows} rows: {} left", layer.skipped());
+        let u = |p: [f64; 2]| 0.3 + 2.0 * p[1] - 0.5 * p[0];
+        let mut image = gilo_image::Image::zeros(size, rows, 1);
+        for (i, v) in image.data.iter_mut().enumerate() {
+            *v = u(frame.centre_of(i)) as f32;
+        }
+        let exact = image.clone();
+        for i in layer.corrected_pixels() {
+            image.data[i] = GARBAGE;
+        }
+        layer.apply(&mut image, &|z| u(domain.point_at(z)));
+        for i in layer.corrected_pixels() {
+            assert!((image.data[i] - exact.data[i]).abs() < 1e-5, "pixel {i}: {} for {}", image.data[i], exact.data[i]);
+        }
     }
 }

@@ -153,10 +153,15 @@ fn default_z_bins_follow_the_domains_thickness() {
 
 #[test]
 fn shipped_recipes_use_the_default_bins() {
-    use gilo_poisson::kernel::{COMPLEX_RECIPE, DISK_RECIPE, OPEN_CURVE_RECIPE, STAR_RECIPE};
-    for (name, recipe) in
-        [("disk", DISK_RECIPE), ("star", STAR_RECIPE), ("occluder", COMPLEX_RECIPE), ("open-curve", OPEN_CURVE_RECIPE)]
-    {
+    use gilo_poisson::kernel::{COMPLEX_RECIPE, DISK_RECIPE, OCTOPUS_RECIPE, OPEN_CURVE_RECIPE, STAR_RECIPE};
+    let recipes = [
+        ("disk", DISK_RECIPE),
+        ("star", STAR_RECIPE),
+        ("occluder", COMPLEX_RECIPE),
+        ("open-curve", OPEN_CURVE_RECIPE),
+        ("octopus", OCTOPUS_RECIPE),
+    ];
+    for (name, recipe) in recipes {
         let domain = Domain::builtin(name).unwrap();
         assert_eq!(reference::default_z_bins(&domain, recipe.res, recipe.res).unwrap(), recipe.z_bins, "{name}");
     }

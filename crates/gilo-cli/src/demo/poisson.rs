@@ -1,7 +1,7 @@
 //! The Poisson section: the shipped disk and star kernels on boundary values they were not
 //! fitted to, against the closed form (disk) and a WoS reference (star), with WoS itself timed
 //! at 1, 4 and 16 walks per pixel in the same run; then every shipped kernel (disk, star,
-//! occluder, open curve) on exact harmonic solutions, which need no reference solve.
+//! occluder, open curve, octopus) on exact harmonic solutions, which need no reference solve.
 
 use super::DemoArgs;
 use crate::poisson_demo::{DOMAINS, kernel};
@@ -41,7 +41,9 @@ pub(super) fn section(a: &DemoArgs, out: &Path, page: &mut HtmlPage) -> Result<V
             exact_only.push(run);
         }
     }
-    page.heading("Poisson: Dirichlet problems on a disk, a star, an occluder and a slit (paper §5.1, Fig. 10)");
+    page.heading(
+        "Poisson: Dirichlet problems on a disk, a star, an occluder, a slit and an octopus (paper §5.1, Fig. 10)",
+    );
     page.paragraph(&format!(
         "A 3D Gaussian mixture K(x, z) is the Poisson kernel of the domain; u = K[g] for boundary values g (1D \
          mixtures over arc length) is one closed-form apply and a splat. The three boundary conditions were not \

@@ -33,7 +33,7 @@ impl DomainRun<'_> {
             ("mass ≤ 1e-6, budget 1e-4 (default)", cpu(mass(1e-6), Some(1e-4))),
             ("mass ≤ 1e-6, budget 1e-3", cpu(mass(1e-6), Some(1e-3))),
             (
-                "conditional: no pairs (the CPU default)",
+                "conditional: no pairs (the CPU default for 32 input lobes or more)",
                 SolveSettings { method: SolveMethod::Conditional, ..SolveSettings::exact(Backend::Cpu) },
             ),
         ];
