@@ -18,17 +18,19 @@
 //!
 //! which is exactly the sum of lobe k's output lobes over every j (their covariance
 //! `Σxx − Σxz (σzz + t_j²)⁻¹ Σzx` and mean are the conditioning of the same joint Gaussian).
-//! `G_k` is one-dimensional and smooth on the scale `s`, so per solve it is tabulated over the
-//! range `a(x)` takes on the lobe's footprint, at steps of `s/4`, with its derivative, and read
-//! by cubic Hermite interpolation (error about `h⁴ |G⁗| / 384`, under 10⁻⁴ of G's peak). Then
+//! `G_k` is one-dimensional and no narrower than the narrowest `√(t_j² + s²)` that reaches it,
+//! so per solve it is tabulated over the range `a(x)` takes on the lobe's footprint, at a quarter
+//! of that width, with its derivative, and read by cubic Hermite interpolation (error about
+//! `h⁴ |G⁗| / 384`, under 10⁻⁴ of G's peak). Then
 //! the I kernel lobes, not the pairs, are splatted: each cut off as the rasteriser cuts a lobe
 //! ([`Cutoff`], τ = [`DEFAULT_TOLERANCE`]), through the solve's pixel ids ([`mask_admits`]), in
 //! parallel over bands of rows and in kernel order within a pixel, so the same bits every run.
 //!
 //! Culling and the rasteriser's budget do not apply: no pair is dropped. The inputs of a table
 //! entry are those within [`INPUT_REACH`] standard deviations of it, and a kernel lobe that no
-//! input reaches is not splatted (it adds exactly 0), so a few narrow inputs splat few lobes. The CPU only; the wgpu
-//! path splats pairs.
+//! input reaches is not splatted (it adds exactly 0), so a few narrow inputs splat few lobes.
+//! The CPU only; the wgpu path splats pairs. Measured against culled pairs in
+//! [`crate::solve::AUTO_CONDITIONAL_LOBES`] and docs/ARCHITECTURE.md.
 
 use crate::boundary::{SpanValues, split_by_span};
 use crate::domain::Domain;
