@@ -94,11 +94,11 @@ struct LayerPixel {
 /// How a layer pixel is interpolated along its normal.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum Interpolation {
-    /// The quadratic through g and two probes.
+    /// The quadratic through g and two probes (or g itself, on the boundary).
     Quadratic,
     /// The line through g and the first probe.
     Line,
-    /// The line between g at the two walls of a gap narrower than the first probe's distance.
+    /// The line between g at the two walls of a gap at most twice the first probe's distance wide.
     Gap,
 }
 
