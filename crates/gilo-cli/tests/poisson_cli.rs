@@ -243,10 +243,10 @@ const SLIT_ANGLE_BOUNDS: (f64, f64) = (0.036, 0.045);
 /// 128² at 16 slices a step; 0.3–1.2% at 8, and the 128-bin one at 64² read 0.4–2.9%), all
 /// within the 2%. Beyond the inset the star reads 0.5–3.7%: its x² − y² is small in the
 /// body, where the arms meet (7.9% at 8 slices a step), and is guarded at 4.5%. The octopus
-/// (1200 lobes at 64²) reads 0.2–0.5% (1.7% beyond the inset), its tapering arm tips bridged by
-/// the boundary layer's gaps (25–34% without the layer). Unnormalised the same kernels read
-/// 1.6–2.8%, 3.3% (star), 2.5%, 3.3% and 18% (the octopus, in the tips the kernel cannot
-/// resolve; 2.4% beyond the inset).
+/// (3000 lobes at 64²) reads 0.2–0.5% (1.1–1.4% beyond the inset; 1.7% with 1200 lobes), its
+/// tapering arm tips bridged by the boundary layer's gaps (25–34% without the layer).
+/// Unnormalised the same kernels read 1.6–2.8%, 3.3% (star), 2.5%, 3.3% and 17% (the octopus,
+/// in the tips the kernel cannot resolve; 1.7% beyond the inset).
 #[test]
 fn shipped_kernels_against_exact_harmonic_solutions() {
     // (domain, normalised inset bound, normalised interior bound, unit-response inset, interior)

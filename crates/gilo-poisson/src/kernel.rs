@@ -133,14 +133,20 @@ pub const COMPLEX_RECIPE: KernelRecipe = KernelRecipe { res: 64, ..DISK_RECIPE }
 /// walks, 128²: 1200 lobes read 1.5 / 3.8 / 2.5% (wide lobe, narrow spike, sum) and 2.3% on
 /// opposite faces; 3000 read 1.4 / 3.2 / 2.5% and 2.1% (545 s of fit on one core). A 128²
 /// reference with 3000 lobes read 3.9% on Re (x+iy)³ (a blob in the open interior), against
-/// 1.9%; it was not kept.
+/// 1.9%; it was not kept. Neither were a 96² reference (Re (x+iy)³ 5.3%, worst pixel 33% of the
+/// peak, at the slit's left tip), 8000 iterations at 64² (slice rel L2 0.100 → 0.092, but
+/// 1.3 / 3.1 / 2.7% against WoS) nor a cut starting three bands from the tips instead of one
+/// (1.2 / 3.0 / 2.5%, Re (x+iy)³ 2.3%): the narrow spike sits on the left wall beside that tip,
+/// and its error lies between the two.
 pub const OPEN_CURVE_RECIPE: KernelRecipe = KernelRecipe { lobes: 3000, ..COMPLEX_RECIPE };
 
 /// The recipe of the `octopus` kernel shipped with `gilo poisson demo`: the CLI defaults at
-/// `--res 64` and `--gaussians 1200` (512 z bins for its L²/A of 345, so 32 slices a step). The
+/// `--res 64` and `--gaussians 3000` (512 z bins for its L²/A of 345, so 32 slices a step). The
 /// curled arms taper below a reference pixel, where no kernel fitted on the grid resolves the
-/// harmonic measure; the solve's boundary layer bridges them ([`crate::layer`]'s gaps).
-pub const OCTOPUS_RECIPE: KernelRecipe = KernelRecipe { res: 64, z_bins: 512, ..DISK_RECIPE };
+/// harmonic measure; the solve's boundary layer bridges them ([`crate::layer`]'s gaps). Against
+/// WoS at 4096 walks, 128²: 1200 lobes read 1.10 / 2.39 / 2.05% (wide lobe, narrow spike, sum)
+/// and 1.7% beyond 0.05 of the boundary on x² − y²; 3000 read 1.02 / 2.39 / 1.92% and 1.1%.
+pub const OCTOPUS_RECIPE: KernelRecipe = KernelRecipe { res: 64, z_bins: 512, lobes: 3000, ..DISK_RECIPE };
 
 /// Makes a kernel by `recipe`: the WoS reference, then [`fit_kernel`] with [`fit_config`].
 pub fn make_kernel(
