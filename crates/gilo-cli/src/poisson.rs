@@ -183,7 +183,8 @@ pub struct SolveArgs {
     /// How K[g] is evaluated: `conditional` splats each kernel lobe once, its z-conditional read
     /// from a table of the blurred boundary values (no pairs, so nothing culled; the CPU only),
     /// `pairs` forms and splats the culled output lobes (the paper's, on any backend), `auto`
-    /// picks `conditional` when the splat runs on the CPU (see `gilo_poisson::conditional`).
+    /// picks `conditional` when the splat runs on the CPU and the boundary values have at least
+    /// 32 lobes (`gilo_poisson::solve::AUTO_CONDITIONAL_LOBES`), else `pairs`.
     #[arg(long, value_enum, default_value_t = SolveMethod::default())]
     method: SolveMethod,
     /// Drop pairs of exact mass ≤ EPS (bound recorded in the summary; pairs only).
