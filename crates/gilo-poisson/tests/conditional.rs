@@ -40,7 +40,7 @@ fn raw_pairs_and_conditional() -> (SolveSettings, SolveSettings) {
 
 #[test]
 fn conditional_solve_matches_the_pairs_it_sums() {
-    for name in ["disk", "star", "occluder", "open-curve"] {
+    for name in ["disk", "star", "occluder", "open-curve", "octopus"] {
         let kernel = shipped(name);
         let domain = Domain::builtin(name).unwrap();
         let (pairs, conditional) = raw_pairs_and_conditional();
