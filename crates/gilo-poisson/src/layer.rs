@@ -39,6 +39,22 @@
 //! reads 0.57 / 0.59 / 0.22%. On the shipped star it took x² − y² from 0.57% to 0.41% (worst
 //! pixel 2.1% → 0.7%); the other kernels leave almost no pixel to it.
 //!
+//! **Thin gaps beyond the layer.** Where the gap along the normal, from the nearer wall to the
+//! far one, is narrower than [`THIN_GAP_WIDTHS`] layer widths, the reference held at most three
+//! pixel centres across it, and the kernel fitted to them blurs u across it however many lobes
+//! it has. Such pixels beyond the layer take the same line between the walls' values, which
+//! misses u by `O(W² ∂²u/∂s²)` across a gap of width `W`. Measured on the shipped octopus (64²
+//! reference, 3000 lobes), where 100 pixels qualify at 128² and 376 at 256²:
+//! - x² − y², Re (x+iy)³ and eˣ cos y at 128²: 0.44 / 0.52 / 0.16% → 0.40 / 0.48 / 0.15% interior
+//!   rel L2, worst pixel 1.2 / 1.2 / 0.3% → 0.9 / 1.1 / 0.3% of the peak; at 256²
+//!   0.47 / 0.51 / 0.16% → 0.43 / 0.47 / 0.16%, worst pixel 1.2 / 1.2 / 0.3% → 0.9 / 0.9 / 0.3%.
+//! - Against WoS at 4096 walks, 128²: the narrow spike 2.39% → 2.28%, the sum of several
+//!   1.92% → 1.86%, the wide lobe 1.024% → 1.022%.
+//! - Gaps up to 4 and 5 widths made the spike worse (2.52%, 3.34%): there the line's `W²` term
+//!   outgrows the kernel's error.
+//!
+//! No gap of the star (128² reference), the occluder, the open curve or the disk qualifies.
+//!
 //! The layer needs a normalised solve (the probes' u must be the solution, not the raw
 //! `K[g]`), so [`crate::Solver`] builds it only when the settings normalise.
 //!
@@ -57,6 +73,11 @@ const PROBE_MARGIN_PIXELS: f64 = 1.5;
 /// The fraction of a probe's distance `t` along the normal that must be free of boundary around
 /// it, else it is unusable.
 const PROBE_CLEARANCE: f64 = 0.95;
+
+/// A gap narrower than this many reference pixels (layer widths), measured along the normal
+/// from the nearer wall, is beyond the kernel's resolution: its pixels beyond the layer take the
+/// line between the walls' values too (module docs).
+pub const THIN_GAP_WIDTHS: f64 = 3.0;
 
 /// A pixel centre this close to the boundary (in pixels) is on it: its value is `g(z*)`.
 const ON_BOUNDARY: f64 = 1e-9;
@@ -143,6 +164,9 @@ pub struct BoundaryLayer {
     /// Corrected pixels whose first probe was unusable for a wall nearer than it along the
     /// normal: the line between g at the two walls.
     gaps: usize,
+    /// Corrected pixels beyond the layer in a gap narrower than [`THIN_GAP_WIDTHS`] layer
+    /// widths: the line between g at the two walls.
+    thin_gaps: usize,
 }
 
 impl BoundaryLayer {
@@ -151,24 +175,55 @@ impl BoundaryLayer {
         let pixel = frame.pixel_size()[0].abs().max(frame.pixel_size()[1].abs());
         let width = width.max(0.5 * pixel);
         let (t1, t2) = (width + PROBE_MARGIN_PIXELS * pixel, width + (PROBE_MARGIN_PIXELS + 1.0) * pixel);
-        let reach = t2 + 2.0 * pixel;
+        let thin_gap = THIN_GAP_WIDTHS * width;
+        // A thin gap's pixel is at most half its width from the nearer wall.
+        let reach = (t2 + 2.0 * pixel).max(0.5 * thin_gap);
         let near: Vec<Option<crate::domain::BoundaryPoint>> = (0..frame.pixels())
             .into_par_iter()
             .map(|i| if interior[i] { domain.closest_point_if_within(frame.centre_of(i), reach) } else { None })
             .collect();
-        let outside_layer = |i: usize| interior[i] && near[i].is_none_or(|b| b.distance >= width);
         let tips = slit_tips(domain);
+        let at_tip = |c: usize, z: f64| tips.iter().any(|&(curve, tip)| curve == c && (z - tip).abs() < TIP_Z);
+        let plain = |i: usize, b: &crate::domain::BoundaryPoint| LayerPixel {
+            pixel: i as u32,
+            z: b.z,
+            weight_g: 1.0,
+            z_far: 0.0,
+            weight_far: 0.0,
+            taps: [(0, 0.0); 8],
+        };
+        // The line between the walls' values through pixel `i` (closest point `b`, off the
+        // boundary), when the ray along its normal meets a far wall, not a slit's tip, within
+        // `limit` of the near one; the segment between the walls lies inside the domain.
+        let across_gap = |i: usize, b: &crate::domain::BoundaryPoint, limit: f64| -> Option<LayerPixel> {
+            let (x, d) = (frame.centre_of(i), b.distance);
+            let n = [(x[0] - b.point[0]) / d, (x[1] - b.point[1]) / d];
+            let (s, far) = far_wall(domain, x, n, limit - d, GAP_HIT_PIXELS * pixel)?;
+            if at_tip(far.curve, far.z) {
+                return None;
+            }
+            Some(LayerPixel { weight_g: s / (d + s), z_far: far.z, weight_far: d / (d + s), ..plain(i, b) })
+        };
+        // Pixels beyond the layer in a gap narrower than `thin_gap`.
+        let thin: Vec<Option<LayerPixel>> = near
+            .par_iter()
+            .enumerate()
+            .map(|(i, b)| {
+                let b = b.filter(|b| b.distance >= width && b.distance < 0.5 * thin_gap && !at_tip(b.curve, b.z))?;
+                across_gap(i, &b, thin_gap)
+            })
+            .collect();
+        // Probes read the kernel's solution, also at a thin gap's pixels (every corrected value
+        // is computed from the uncorrected image).
+        let outside_layer = |i: usize| interior[i] && near[i].is_none_or(|b| b.distance >= width);
         // A corrected pixel, and how it is interpolated.
         let layer_pixel = |i: usize, b: &crate::domain::BoundaryPoint| -> Option<(LayerPixel, Interpolation)> {
-            let at_tip = |c: usize, z: f64| tips.iter().any(|&(curve, tip)| curve == c && (z - tip).abs() < TIP_Z);
             if at_tip(b.curve, b.z) {
                 return None;
             }
             let d = b.distance;
-            let plain =
-                LayerPixel { pixel: i as u32, z: b.z, weight_g: 1.0, z_far: 0.0, weight_far: 0.0, taps: [(0, 0.0); 8] };
             if d <= ON_BOUNDARY * pixel {
-                return Some((plain, Interpolation::Quadratic));
+                return Some((plain(i, b), Interpolation::Quadratic));
             }
             let x = frame.centre_of(i);
             let n = [(x[0] - b.point[0]) / d, (x[1] - b.point[1]) / d];
@@ -186,15 +241,7 @@ impl BoundaryLayer {
                 // A gap at most twice the first probe's distance wide (a thin arm, a slit's
                 // side): the line between the two walls' values through x, which lies between
                 // them on a segment inside the domain.
-                let (s, far) = far_wall(domain, x, n, 2.0 * t1 - d, GAP_HIT_PIXELS * pixel)?;
-                if at_tip(far.curve, far.z) {
-                    return None;
-                }
-                let (near_w, far_w) = (s / (d + s), d / (d + s));
-                return Some((
-                    LayerPixel { weight_g: near_w, z_far: far.z, weight_far: far_w, ..plain },
-                    Interpolation::Gap,
-                ));
+                return across_gap(i, b, 2.0 * t1).map(|p| (p, Interpolation::Gap));
             };
             // The quadratic through two probes, else the line through the nearer one.
             let (weight_g, probes, kind) = match probe_taps(t2) {
@@ -208,7 +255,7 @@ impl BoundaryLayer {
             for (slot, (tap, w)) in taps.iter_mut().zip(probes.iter().flat_map(|(t, l)| t.map(|(k, w)| (k, l * w)))) {
                 *slot = (tap, w);
             }
-            Some((LayerPixel { weight_g, taps, ..plain }, kind))
+            Some((LayerPixel { weight_g, taps, ..plain(i, b) }, kind))
         };
         let in_layer: Vec<Option<(LayerPixel, Interpolation)>> = near
             .par_iter()
@@ -218,8 +265,9 @@ impl BoundaryLayer {
         let skipped = in_layer.iter().filter(|p| p.is_none()).count();
         let count = |kind: Interpolation| in_layer.iter().flatten().filter(|(_, k)| *k == kind).count();
         let (linear, gaps) = (count(Interpolation::Line), count(Interpolation::Gap));
-        let pixels = in_layer.into_iter().flatten().map(|(p, _)| p).collect();
-        Self { pixels, skipped, linear, gaps }
+        let thin_gaps = thin.iter().flatten().count();
+        let pixels = in_layer.into_iter().flatten().map(|(p, _)| p).chain(thin.into_iter().flatten()).collect();
+        Self { pixels, skipped, linear, gaps, thin_gaps }
     }
 
     /// The layer of `kernel` on `domain` over `frame`: its width is one pixel of the kernel's
@@ -261,6 +309,12 @@ impl BoundaryLayer {
     /// between g at the two walls (module docs).
     pub fn gaps(&self) -> usize {
         self.gaps
+    }
+
+    /// Corrected pixels beyond the layer's width in a gap narrower than [`THIN_GAP_WIDTHS`]
+    /// reference pixels, so u is the line between g at the two walls (module docs).
+    pub fn thin_gaps(&self) -> usize {
+        self.thin_gaps
     }
 
     /// Replaces the layer's pixels of the one-channel `image` (a solve of the boundary values

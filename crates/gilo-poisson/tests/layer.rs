@@ -4,7 +4,7 @@
 
 use gilo_poisson::Domain;
 use gilo_poisson::harmonic::Harmonic;
-use gilo_poisson::layer::BoundaryLayer;
+use gilo_poisson::layer::{BoundaryLayer, THIN_GAP_WIDTHS};
 
 /// Boundary samples behind the exact boundary values.
 const BOUNDARY_SAMPLES: usize = 1 << 16;
@@ -209,4 +209,44 @@ fn the_layer_falls_back_to_lines_in_narrow_channels() {
             assert!((image.data[i] - exact.data[i]).abs() < 1e-5, "pixel {i}: {} for {}", image.data[i], exact.data[i]);
         }
     }
+}
+
+/// A channel narrower than [`THIN_GAP_WIDTHS`] layer widths: its pixels beyond the layer take
+/// the line between the walls too, so a function linear across it is rebuilt exactly there as
+/// well. 5 pixels high with a layer of 2 pixels: rows 0, 1, 3 and 4 are the layer's (their first
+/// probe, 3.5 pixels out, is too close to the other wall), and row 2 is a thin gap's.
+#[test]
+fn pixels_beyond_the_layer_in_a_thin_gap_take_the_line_between_the_walls() {
+    let (size, rows, px) = (64u32, 5u32, 2.0 / 64.0);
+    let top = f64::from(rows) * px;
+    let json = format!(r#"{{"curves": [{{"points": [[-1, 0], [1, 0], [1, {top}], [-1, {top}]], "closed": true}}]}}"#);
+    let domain = Domain::from_json_str(&json).unwrap();
+    let frame = domain.grid(size, rows).unwrap();
+    let interior = domain.interior(&frame);
+    let layer = BoundaryLayer::new(&domain, &frame, &interior, 2.0 * px);
+    assert!(2.0 * 2.0 * THIN_GAP_WIDTHS > f64::from(rows) * 2.0, "the channel is a thin gap");
+    let middle: Vec<usize> = (2..size as usize - 2).map(|i| 2 * size as usize + i).collect();
+    let corrected: std::collections::HashSet<usize> = layer.corrected_pixels().collect();
+    assert!(middle.iter().all(|i| corrected.contains(i)), "the middle row is corrected");
+    assert!(layer.thin_gaps() >= middle.len(), "{} thin-gap pixels", layer.thin_gaps());
+    let u = |p: [f64; 2]| 0.3 + 2.0 * p[1] - 0.5 * p[0];
+    let mut image = gilo_image::Image::zeros(size, rows, 1);
+    for (i, v) in image.data.iter_mut().enumerate() {
+        *v = u(frame.centre_of(i)) as f32;
+    }
+    let exact = image.clone();
+    for i in layer.corrected_pixels() {
+        image.data[i] = GARBAGE;
+    }
+    layer.apply(&mut image, &|z| u(domain.point_at(z)));
+    for i in layer.corrected_pixels() {
+        assert!((image.data[i] - exact.data[i]).abs() < 1e-5, "pixel {i}: {} for {}", image.data[i], exact.data[i]);
+    }
+    // A channel wider than the threshold keeps its middle as the kernel gives it.
+    let wide = f64::from(2 * rows) * px;
+    let json = format!(r#"{{"curves": [{{"points": [[-1, 0], [1, 0], [1, {wide}], [-1, {wide}]], "closed": true}}]}}"#);
+    let domain = Domain::from_json_str(&json).unwrap();
+    let frame = domain.grid(size, 2 * rows).unwrap();
+    let layer = BoundaryLayer::new(&domain, &frame, &domain.interior(&frame), 2.0 * px);
+    assert_eq!(layer.thin_gaps(), 0, "a channel of 10 pixels is no thin gap for a layer of 2");
 }
