@@ -183,8 +183,9 @@ pub struct SolveArgs {
     /// How K[g] is evaluated: `conditional` splats each kernel lobe once, its z-conditional read
     /// from a table of the blurred boundary values (no pairs, so nothing culled; the CPU only),
     /// `pairs` forms and splats the culled output lobes (the paper's, on any backend), `auto`
-    /// picks `conditional` when the splat runs on the CPU and the boundary values have at least
-    /// 32 lobes (`gilo_poisson::solve::AUTO_CONDITIONAL_LOBES`), else `pairs`.
+    /// picks, when the splat runs on the CPU, `conditional` for boundary values of at least 32
+    /// lobes and the cheaper of the two by a cost model below that
+    /// (`gilo_poisson::conditional::SplatWork`); `pairs` on a GPU.
     #[arg(long, value_enum, default_value_t = SolveMethod::default())]
     method: SolveMethod,
     /// Drop pairs of exact mass ≤ EPS (bound recorded in the summary; pairs only).
@@ -431,7 +432,7 @@ pub fn run(cmd: PoissonCommand) -> Result<(), GiloError> {
                 .map(|l| json!({"pixels": l.len(), "by_line": l.linear(), "across_gap": l.gaps(), "thin_gap": l.thin_gaps(), "left_as_solved": l.skipped()}));
             println!(
                 "{}",
-                json!({"method": solver.method_for(&g).name(), "output_lobes": s.output.len(),
+                json!({"method": solver.method_for(&g)?.name(), "output_lobes": s.output.len(),
                        "cull": s.stats.to_json(&settings.cull), "budget": settings.budget,
                        "seconds_apply": s.seconds.0, "seconds_splat": s.seconds.1,
                        "seconds_unit_response_once": unit_seconds, "boundary_layer": layer})

@@ -31,15 +31,25 @@
 //! input reaches is not splatted (it adds exactly 0), so a few narrow inputs splat few lobes.
 //! The CPU only; the wgpu path splats pairs. Measured against culled pairs in
 //! [`crate::solve::AUTO_CONDITIONAL_LOBES`] and docs/ARCHITECTURE.md.
+//!
+//! # Which is cheaper
+//! Per kernel lobe, the conditional solve splats the whole x-marginal once if any input reaches
+//! it; the pairs splat one output lobe per kept pair, each the marginal's footprint shrunk by the
+//! input's conditioning. So narrow inputs favour the pairs when the conditional's per-pixel work
+//! (a table read in f64) outweighs the pairs' count, and many or wide inputs favour the
+//! conditional solve. [`ConditionalSplat::work`] counts both without solving ([`SplatWork`]),
+//! and [`SolveMethod::Auto`](crate::solve::SolveMethod::Auto) takes the cheaper below
+//! [`AUTO_CONDITIONAL_LOBES`](crate::solve::AUTO_CONDITIONAL_LOBES) input lobes.
 
-use crate::boundary::{SpanValues, split_by_span};
+use crate::boundary::{SpanValues, Z_OVERLAP_CUTOFF, split_by_span};
 use crate::domain::Domain;
 use crate::faces::{FaceBands, split_by_face};
-use gilo_core::{GiloError, Mixture, Result};
+use gilo_core::{CullPolicy, GiloError, Mixture, Result};
 use gilo_image::{Frame, Image};
 use gilo_raster::cutoff::{Cutoff, DEFAULT_TOLERANCE};
 use gilo_raster::options::mask_admits;
 use rayon::prelude::*;
+use std::f64::consts::TAU;
 
 /// An input lobe meets a table entry when their distance is within this many standard
 /// deviations of their combined spread (the Gaussian there is 1.5e-8 of its peak).
@@ -77,6 +87,11 @@ struct ConditionalLobe {
     s2: f64,
     /// Half the range of `a` over the cutoff ellipse: `√(q_cut (σzz − s²))`.
     half_range: f64,
+    /// Its weight `w` and z variance `σzz` (for the cost model, [`SplatWork`]).
+    weight: f64,
+    szz: f64,
+    /// The pixels its cutoff ellipse covers (within its clipped rectangle).
+    pixels: f64,
 }
 
 /// A lobe's `G` and `G'` at `lo + i·step`; no entries when no input reaches the lobe.
@@ -123,30 +138,21 @@ impl SortedInput {
     /// recurrence on a uniform grid, `e_{i+1} = e_i r_i`, `r_{i+1} = r_i e^{−h²/T²}`, so one
     /// input costs two `exp` and a few products per entry.
     fn table(&self, s2: f64, mid: f64, half: f64) -> Table {
-        let reach = INPUT_REACH * (self.max_var + s2).sqrt();
-        let first = self.lobes.partition_point(|l| l.0 < mid - half - reach);
-        let last = self.lobes.partition_point(|l| l.0 <= mid + half + reach);
-        let near = &self.lobes[first..last];
-        let narrowest = near.iter().map(|l| l.1).fold(f64::INFINITY, f64::min).min(self.max_var);
-        let step = (STEP_PER_SIGMA * (narrowest + s2).sqrt()).max(2.0 * half / MAX_TABLE as f64);
-        let lo = mid - half - step;
-        let n = ((2.0 * (half + step) / step).ceil() as usize + 1).max(2);
+        let layout = self.layout(s2, mid, half);
+        let (lo, step, n) = (layout.lo, layout.step, layout.len);
         let mut values = vec![[0.0f64; 2]; n];
         let mut reached = false;
-        for &(m, var, v) in near {
+        for &(m, var, v) in layout.near {
             let total = var + s2;
-            let r = INPUT_REACH * total.sqrt();
-            let i0 = ((m - r - lo) / step).ceil().max(0.0) as usize;
-            let i1 = (((m + r - lo) / step).floor() as isize).min(n as isize - 1);
-            if i1 < i0 as isize {
+            let Some((i0, i1)) = layout.entries_of(m, total) else {
                 continue;
-            }
+            };
             reached = true;
             let d0 = lo + i0 as f64 * step - m;
             let mut e = v * (-0.5 * d0 * d0 / total).exp() / (std::f64::consts::TAU * total).sqrt();
             let mut ratio = (-(2.0 * d0 * step + step * step) / (2.0 * total)).exp();
             let decay = (-step * step / total).exp();
-            for (k, entry) in values[i0..=i1 as usize].iter_mut().enumerate() {
+            for (k, entry) in values[i0..=i1].iter_mut().enumerate() {
                 let d = d0 + k as f64 * step;
                 entry[0] += e;
                 entry[1] -= e * d / total;
@@ -159,6 +165,89 @@ impl SortedInput {
         }
         Table { lo, step, values }
     }
+
+    /// The grid of [`SortedInput::table`] over `a ∈ mid ± half` and the inputs near it.
+    fn layout(&self, s2: f64, mid: f64, half: f64) -> TableLayout<'_> {
+        let reach = INPUT_REACH * (self.max_var + s2).sqrt();
+        let first = self.lobes.partition_point(|l| l.0 < mid - half - reach);
+        let last = self.lobes.partition_point(|l| l.0 <= mid + half + reach);
+        let near = &self.lobes[first..last];
+        let narrowest = near.iter().map(|l| l.1).fold(f64::INFINITY, f64::min).min(self.max_var);
+        let step = (STEP_PER_SIGMA * (narrowest + s2).sqrt()).max(2.0 * half / MAX_TABLE as f64);
+        let len = ((2.0 * (half + step) / step).ceil() as usize + 1).max(2);
+        TableLayout { near, lo: mid - half - step, step, len }
+    }
+}
+
+/// Where a table's entries lie, and the inputs that may reach them.
+struct TableLayout<'a> {
+    near: &'a [(f64, f64, f64)],
+    lo: f64,
+    step: f64,
+    len: usize,
+}
+
+impl TableLayout<'_> {
+    /// The first and last entry within [`INPUT_REACH`] widths `√total` of an input at `m`.
+    fn entries_of(&self, m: f64, total: f64) -> Option<(usize, usize)> {
+        let r = INPUT_REACH * total.sqrt();
+        let i0 = ((m - r - self.lo) / self.step).ceil().max(0.0) as usize;
+        let i1 = (((m + r - self.lo) / self.step).floor() as isize).min(self.len as isize - 1);
+        (i1 >= i0 as isize).then_some((i0, i1 as usize))
+    }
+}
+
+/// What one solve splats by each method, counted by [`ConditionalSplat::work`] without solving:
+/// the cost model behind [`SolveMethod::Auto`](crate::solve::SolveMethod::Auto)
+/// ([`SplatWork::conditional_is_cheaper`]).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct SplatWork {
+    /// (kernel lobe, input lobe) pairs the apply evaluates.
+    pub pairs_evaluated: f64,
+    /// Output lobes the pairs splat (the kept pairs).
+    pub pair_lobes: f64,
+    /// Pixels those output lobes' cutoff ellipses cover: per pair, the kernel lobe's x-marginal
+    /// footprint times `√((s² + t²)/(σzz + t²))`, the area ratio of the output covariance
+    /// `Σxx − Σxz Σzx/(σzz + t²)` to `Σxx`.
+    pub pair_pixels: f64,
+    /// Kernel lobes some input reaches, which the conditional solve splats whole.
+    pub conditional_lobes: f64,
+    /// Pixels their x-marginals' cutoff ellipses cover.
+    pub conditional_pixels: f64,
+    /// Table entries written, summed over the inputs that write them.
+    pub table_entries: f64,
+}
+
+/// The cost model's prices, in one pixel of a pair's splat (1.24 ns on the CPU path here):
+/// a pair's output lobe (its apply, binning and setup), a pixel of the conditional splat (its
+/// table read, taper and mask test, in f64), a table entry, and a kernel lobe of the conditional
+/// solve. Fitted by relative least squares to 54 solves of the shipped star and octopus (3000
+/// lobes each; 1, 4, 10 and 31 input lobes of widths 0.004 to 0.1; 128², 256² and 512²; unculled
+/// pairs; one run on the 2-core CPU): 1.24 ns and 0.86 µs a pair pixel and lobe, 5.7 ns, 0.64 ns
+/// and 1.29 µs a conditional pixel, entry and lobe. With them the model picked the faster
+/// method in 52 of the 54 solves; the two misses were 1.07× and 1.14× slower than the other.
+const PAIR_LOBE: f64 = 690.0;
+const CONDITIONAL_PIXEL: f64 = 4.5;
+const TABLE_ENTRY: f64 = 0.5;
+const CONDITIONAL_LOBE: f64 = 1040.0;
+
+impl SplatWork {
+    /// The pairs' estimated cost, in pair pixels ([`PAIR_LOBE`]).
+    pub fn pairs_cost(&self) -> f64 {
+        self.pair_pixels + PAIR_LOBE * self.pair_lobes
+    }
+
+    /// The conditional solve's estimated cost, in pair pixels ([`PAIR_LOBE`]).
+    pub fn conditional_cost(&self) -> f64 {
+        CONDITIONAL_PIXEL * self.conditional_pixels
+            + TABLE_ENTRY * self.table_entries
+            + CONDITIONAL_LOBE * self.conditional_lobes
+    }
+
+    /// Whether the conditional solve is estimated cheaper than the pairs.
+    pub fn conditional_is_cheaper(&self) -> bool {
+        self.conditional_cost() < self.pairs_cost()
+    }
 }
 
 /// A kernel prepared for conditional solves on one domain at one size (module docs).
@@ -168,6 +257,9 @@ pub struct ConditionalSplat {
     /// Boundary spans (curves).
     spans: usize,
     lobes: Vec<ConditionalLobe>,
+    /// Kernel lobes whose cutoff ellipse misses the image, as `(span, μz, σzz, w)`: the pairs
+    /// still form their output lobes, which splat nothing ([`ConditionalSplat::work`]).
+    off_image: Vec<(usize, f64, f64, f64)>,
     /// The lobes touching each band of [`BAND_ROWS`] rows, in kernel order.
     bands: Vec<Vec<u32>>,
     pixel_ids: Vec<u32>,
@@ -192,13 +284,13 @@ impl ConditionalSplat {
         }
         let cutoff = Cutoff::from_tolerance(DEFAULT_TOLERANCE)?;
         let parts = split_by_span(kernel, &domain.z_spans(), 2)?;
-        let mut lobes = Vec::with_capacity(kernel.len());
+        let (mut lobes, mut off_image) = (Vec::with_capacity(kernel.len()), Vec::new());
         for (span, part) in parts.iter().enumerate() {
             for (id, group) in split_by_face(part, faces, 2)? {
                 for lobe in group.lobes() {
-                    if let Some(l) = ConditionalLobe::new(span, id, lobe.weight[0], lobe.mean, lobe.cov, frame, &cutoff)
-                    {
-                        lobes.push(l);
+                    match ConditionalLobe::new(span, id, lobe.weight[0], lobe.mean, lobe.cov, frame, &cutoff) {
+                        Some(l) => lobes.push(l),
+                        None => off_image.push((span, lobe.mean[2], lobe.cov[8], lobe.weight[0])),
                     }
                 }
             }
@@ -210,7 +302,7 @@ impl ConditionalSplat {
                 band.push(k as u32);
             }
         }
-        Ok(Self { frame: *frame, spans: parts.len(), lobes, bands, pixel_ids, cutoff })
+        Ok(Self { frame: *frame, spans: parts.len(), lobes, off_image, bands, pixel_ids, cutoff })
     }
 
     /// Kernel lobes that touch the image.
@@ -223,10 +315,72 @@ impl ConditionalSplat {
         self.lobes.is_empty()
     }
 
-    /// `K[g]` over the frame (one channel; 0 where the pixel ids admit no lobe), and the seconds
-    /// spent tabulating the lobes' `G` and splatting.
-    pub fn render(&self, values: &SpanValues) -> Result<(Image, (f64, f64))> {
-        let start = std::time::Instant::now();
+    /// What solving `values` would splat by each method (the cost model of
+    /// [`SolveMethod::Auto`](crate::solve::SolveMethod::Auto), [`SplatWork`]), under the pairs'
+    /// culling `policy`. Costs `O(I·J)` products for I kernel lobes and J input lobes.
+    pub fn work(&self, values: &SpanValues, policy: &CullPolicy) -> Result<SplatWork> {
+        self.check_spans(values)?;
+        let spans = values.spans();
+        let inputs: Vec<SortedInput> = (0..self.spans).map(|c| SortedInput::new(values.lobes_with_copies(c))).collect();
+        // Every kernel lobe as `(span, μz, σzz, w, s², pixels)`; those off the image splat nothing.
+        let sides: Vec<(usize, f64, f64, f64, f64, f64)> = self
+            .lobes
+            .iter()
+            .map(|l| (l.span, l.mz, l.szz, l.weight, l.s2, l.pixels))
+            .chain(self.off_image.iter().map(|&(span, mz, szz, w)| (span, mz, szz, w, szz, 0.0)))
+            .collect();
+        // Unculled, a copy across a closed span's ends is formed only where it meets some kernel
+        // lobe of the span ([`SpanValues::input_for`]); the span's own lobes always are.
+        let formed: Vec<Vec<bool>> = inputs
+            .iter()
+            .enumerate()
+            .map(|(c, input)| {
+                let span = &spans[c];
+                let formed = |&(m, var, _): &(f64, f64, f64)| {
+                    (span.lo..span.hi).contains(&m)
+                        || sides.iter().any(|k| k.0 == c && (m - k.1).powi(2) <= Z_OVERLAP_CUTOFF * (k.2 + var))
+                };
+                input.lobes.iter().map(formed).collect()
+            })
+            .collect();
+        let mut work = SplatWork::default();
+        for l in &self.lobes {
+            // The conditional solve: the lobe's table, and its splat when some input reaches it.
+            let layout = inputs[l.span].layout(l.s2, l.mz, l.half_range);
+            let entries: usize = layout
+                .near
+                .iter()
+                .filter_map(|&(m, var, _)| layout.entries_of(m, var + l.s2))
+                .map(|(i0, i1)| i1 + 1 - i0)
+                .sum();
+            if entries > 0 {
+                work.conditional_lobes += 1.0;
+                work.conditional_pixels += l.pixels;
+                work.table_entries += entries as f64;
+            }
+        }
+        // The pairs: one output lobe per kept pair, its footprint the lobe's x-marginal's
+        // shrunk by the input's conditioning, √((s² + t²)/(σzz + t²)) in area.
+        for &(span, mz, szz, weight, s2, pixels) in &sides {
+            let input = inputs[span].lobes.iter().zip(&formed[span]).filter(|(_, formed)| **formed);
+            for (&(m, var, v), _) in input {
+                let total = szz + var;
+                let d2 = (m - mz).powi(2);
+                // The apply's tests: the K-σ intervals overlap, and the pair's mass exceeds ε.
+                let boxes_overlap = policy.sigma_k.is_none_or(|k| d2.sqrt() <= k * (szz.sqrt() + var.sqrt()));
+                let mass = (weight * v).abs() * (-0.5 * d2 / total).exp() / (TAU * total).sqrt();
+                work.pairs_evaluated += 1.0;
+                if boxes_overlap && policy.mass_eps.is_none_or(|eps| mass > eps) {
+                    work.pair_lobes += 1.0;
+                    work.pair_pixels += pixels * ((s2 + var) / total).sqrt();
+                }
+            }
+        }
+        Ok(work)
+    }
+
+    /// Rejects boundary values over another number of spans than the kernel's.
+    fn check_spans(&self, values: &SpanValues) -> Result<()> {
         if values.spans().len() != self.spans {
             return Err(GiloError::Dimension(format!(
                 "boundary values over {} spans for a kernel prepared over {}",
@@ -234,6 +388,14 @@ impl ConditionalSplat {
                 self.spans
             )));
         }
+        Ok(())
+    }
+
+    /// `K[g]` over the frame (one channel; 0 where the pixel ids admit no lobe), and the seconds
+    /// spent tabulating the lobes' `G` and splatting.
+    pub fn render(&self, values: &SpanValues) -> Result<(Image, (f64, f64))> {
+        let start = std::time::Instant::now();
+        self.check_spans(values)?;
         let inputs: Vec<SortedInput> = (0..self.spans).map(|c| SortedInput::new(values.lobes_with_copies(c))).collect();
         let tables: Vec<Table> =
             self.lobes.par_iter().map(|l| inputs[l.span].table(l.s2, l.mz, l.half_range)).collect();
@@ -352,6 +514,9 @@ impl ConditionalLobe {
             b,
             s2,
             half_range: (cutoff.q_cut * explained).sqrt(),
+            weight,
+            szz,
+            pixels: (std::f64::consts::PI * cutoff.q_cut * det.sqrt()).min(f64::from((i1 - i0) * (j1 - j0))),
         })
     }
 }

@@ -49,7 +49,8 @@ pub const DEFAULT_BUDGET: f64 = 1e-4;
 #[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
 pub enum SolveMethod {
     /// Where the splat runs on the CPU path ([`runs_on_cpu`]), `conditional` for boundary values
-    /// of at least [`AUTO_CONDITIONAL_LOBES`] lobes and `pairs` for fewer; `pairs` on a GPU.
+    /// of at least [`AUTO_CONDITIONAL_LOBES`] lobes and, for fewer, whichever [`SplatWork`](crate::conditional::SplatWork)'s
+    /// cost model finds cheaper; `pairs` on a GPU.
     #[default]
     Auto,
     /// The closed-form apply to output lobes, culled, then splatted (the paper's Fig. 8) on the
@@ -61,12 +62,12 @@ pub enum SolveMethod {
     Conditional,
 }
 
-/// [`SolveMethod::Auto`] on the CPU takes the conditional solve from this many input lobes. Few
-/// narrow inputs keep few, small output lobes after culling, while the conditional solve splats
-/// the whole x-marginal of every kernel lobe they reach. Measured on the shipped star and octopus
-/// (one run, CPU, mass culling 1e-6 for the pairs; the demo's timing table): at 128² the
-/// conditional solve was 1.2× slower for 1 input lobe and 1.1–1.8× faster from 10; at 512² it was
-/// 2.4–2.7× slower for 1 and 1.6–1.7× for 10, and 3–11× faster for 100 and 500.
+/// [`SolveMethod::Auto`] on the CPU takes the conditional solve from this many input lobes
+/// without weighing the two methods' work ([`SplatWork`](crate::conditional::SplatWork) costs `O(I·J)` to count). In the cost
+/// model's calibration (one run, CPU, unculled pairs, the shipped star and octopus, 3000 lobes
+/// each) the conditional solve was 4.6–23× faster for 31 random input lobes at 128², 256² and
+/// 512²; the demo's timing table (mass culling 1e-6 for the pairs) had it 3–11× faster for 100
+/// and 500.
 pub const AUTO_CONDITIONAL_LOBES: usize = 32;
 
 impl SolveMethod {
@@ -279,13 +280,25 @@ impl<'a> Solver<'a> {
     }
 
     /// How this solver evaluates `K[g]` for boundary values `g` (the settings' method, resolved
-    /// for the backend and, for [`SolveMethod::Auto`], for `g`'s lobe count).
-    pub fn method_for(&self, g: &Mixture) -> SolveMethod {
-        match (&self.conditional, self.settings.method) {
+    /// for the backend and, for [`SolveMethod::Auto`], for `g`: from [`AUTO_CONDITIONAL_LOBES`]
+    /// lobes the conditional solve, below it the cheaper by [`SplatWork`](crate::conditional::SplatWork)'s cost model).
+    pub fn method_for(&self, g: &Mixture) -> Result<SolveMethod> {
+        self.method_for_values(g.len(), &SpanValues::new(g, &self.domain.z_spans())?)
+    }
+
+    /// [`Solver::method_for`] for boundary values of `lobes` lobes, split by span as `values`.
+    fn method_for_values(&self, lobes: usize, values: &SpanValues) -> Result<SolveMethod> {
+        Ok(match (&self.conditional, self.settings.method) {
             (None, _) => SolveMethod::Pairs,
-            (Some(_), SolveMethod::Auto) if g.len() < AUTO_CONDITIONAL_LOBES => SolveMethod::Pairs,
+            (Some(c), SolveMethod::Auto) if lobes < AUTO_CONDITIONAL_LOBES => {
+                if c.work(values, &self.settings.cull)?.conditional_is_cheaper() {
+                    SolveMethod::Conditional
+                } else {
+                    SolveMethod::Pairs
+                }
+            }
             (Some(_), _) => SolveMethod::Conditional,
-        }
+        })
     }
 
     /// Solves for boundary values `g`: `u = Σ_c K_c[g_c]`, span by span (one per boundary curve):
@@ -321,7 +334,9 @@ impl<'a> Solver<'a> {
         let values = SpanValues::new(g, &spans)?;
         let (nx, _) = self.kernel.kernel_split("the Poisson kernel")?;
         let t0 = Instant::now();
-        if let (Some(conditional), SolveMethod::Conditional) = (&self.conditional, self.method_for(g)) {
+        if let (Some(conditional), SolveMethod::Conditional) =
+            (&self.conditional, self.method_for_values(g.len(), &values)?)
+        {
             let (image, seconds) = conditional.render(&values)?;
             let pairs_total = (self.kernel.len() * g.len()) as u64;
             let stats = CullStats {

@@ -5,8 +5,12 @@
 
 use gilo_core::{CullPolicy, Mixture};
 use gilo_poisson::Domain;
+use gilo_poisson::boundary::{SpanValues, lobes_1d};
+use gilo_poisson::conditional::ConditionalSplat;
 use gilo_poisson::demo::random_input;
+use gilo_poisson::faces::{FaceBands, pixel_ids};
 use gilo_poisson::solve::{SolveMethod, SolveSettings, Solver};
+use gilo_raster::cutoff::{Cutoff, DEFAULT_TOLERANCE};
 use gilo_raster::render::Backend;
 use std::path::Path;
 
@@ -126,4 +130,70 @@ fn conditional_solve_handles_hard_lobes() {
     }
     let empty = b.solve(&Mixture::new(1, 1).unwrap()).unwrap().image;
     assert!(empty.data.iter().all(|&v| v == 0.0));
+}
+
+/// The cost model behind `auto` (`SplatWork`) counts what the pairs would splat: exactly the
+/// kept pairs of the apply under each culling policy, and their footprints, against the output
+/// lobes' own cutoff ellipses (within the image). And
+/// `auto` solves exactly as the method it names.
+#[test]
+fn the_cost_model_counts_the_pairs_the_apply_keeps_and_auto_solves_as_the_method_it_names() {
+    let cutoff = Cutoff::from_tolerance(DEFAULT_TOLERANCE).unwrap();
+    for name in ["star", "open-curve"] {
+        let kernel = shipped(name);
+        let domain = Domain::builtin(name).unwrap();
+        let size = (97u32, 83u32);
+        let frame = domain.grid(size.0, size.1).unwrap();
+        let interior = domain.interior(&frame);
+        let faces = FaceBands::of_kernel(&kernel, &domain).unwrap();
+        let ids = pixel_ids(faces.as_ref(), &domain, &frame, &interior);
+        let splat = ConditionalSplat::new(&kernel, &domain, &frame, faces.as_ref(), ids).unwrap();
+        let [hx, hy] = frame.pixel_size();
+        let wide = lobes_1d(&[(1.0, 0.3, 0.1)]).unwrap();
+        for (case, g) in [("spikes", spikes()), ("4 random lobes", random_input(4, 9).unwrap()), ("a wide lobe", wide)]
+        {
+            let values = SpanValues::new(&g, &domain.z_spans()).unwrap();
+            for cull in [
+                CullPolicy::NONE,
+                CullPolicy { mass_eps: Some(1e-6), sigma_k: None },
+                CullPolicy { mass_eps: None, sigma_k: Some(3.0) },
+            ] {
+                let work = splat.work(&values, &cull).unwrap();
+                let settings = SolveSettings { method: SolveMethod::Pairs, cull, ..raw_pairs_and_conditional().0 };
+                let output = Solver::new(&kernel, &domain, size, &settings).unwrap().solve(&g).unwrap().output;
+                // Each output lobe's cutoff ellipse: whole, and at most its bounding box within the
+                // image. The estimate clips the kernel lobe's box instead (the output lobe's mean moves
+                // by the conditioning), so it lies about between.
+                let (mut whole, mut clipped) = (0.0, 0.0);
+                for l in output.lobes() {
+                    let (sxx, syy) = (l.cov[0] / (hx * hx), l.cov[3] / (hy * hy));
+                    let det = sxx * syy - (l.cov[1] / (hx * hy)).powi(2);
+                    let c = frame.to_pixel([l.mean[0], l.mean[1]]);
+                    let clip = |c: f64, r: f64, n: u32| ((c + r).min(f64::from(n)) - (c - r).max(0.0)).max(0.0);
+                    let (rx, ry) = ((cutoff.q_cut * sxx).sqrt(), (cutoff.q_cut * syy).sqrt());
+                    let area = std::f64::consts::PI * cutoff.q_cut * det.sqrt();
+                    whole += area;
+                    clipped += area.min(clip(c[0], rx, size.0) * clip(c[1], ry, size.1));
+                }
+                let (counted, kept) = (work.pair_lobes, output.len() as f64);
+                println!(
+                    "{name}, {case}, {cull:?}: {counted} of {kept} pairs counted, {:.3e} pixels in [{clipped:.3e}, {whole:.3e}]",
+                    work.pair_pixels
+                );
+                assert_eq!(counted, kept, "{name}, {case}, {cull:?}: pairs counted");
+                let estimate = work.pair_pixels;
+                assert!(
+                    estimate >= 0.9 * clipped && estimate <= 1.0001 * whole,
+                    "{name}, {case}, {cull:?}: {estimate} pixels, not in [{clipped}, {whole}]"
+                );
+            }
+            let auto = Solver::new(&kernel, &domain, size, &SolveSettings::exact(Backend::Cpu)).unwrap();
+            let method = auto.method_for(&g).unwrap();
+            let named =
+                Solver::new(&kernel, &domain, size, &SolveSettings { method, ..SolveSettings::exact(Backend::Cpu) })
+                    .unwrap();
+            assert_eq!(auto.solve(&g).unwrap().image.data, named.solve(&g).unwrap().image.data, "{name}, {case}");
+            println!("{name}, {case}: auto takes {}", method.name());
+        }
+    }
 }

@@ -139,7 +139,7 @@ impl DomainRun<'_> {
                 reference_seconds: r.seconds,
                 solve_seconds: t_ours,
                 setup_seconds,
-                method: solver.method_for(&g).name(),
+                method: solver.method_for(&g)?.name(),
                 output_lobes: ours.output.len(),
                 wos: sweep,
                 wos_walks_for_equal_error: walks_equal,
