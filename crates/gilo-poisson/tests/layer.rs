@@ -167,6 +167,32 @@ fn the_layer_never_reads_past_a_wall_across_its_normal_and_takes_boundary_values
     }
 }
 
+/// The channel `[−1, 1] × [0, rows·px]`, whose bounding box a grid of `rows` rows covers with
+/// pixels `px` high.
+fn channel(rows: u32, px: f64) -> Domain {
+    let top = f64::from(rows) * px;
+    let json = format!(r#"{{"curves": [{{"points": [[-1, 0], [1, 0], [1, {top}], [-1, {top}]], "closed": true}}]}}"#);
+    Domain::from_json_str(&json).unwrap()
+}
+
+/// Overwrites the layer's pixels of a linear function's exact image and checks that the layer
+/// rebuilds them from its boundary values (a line across a channel is exact).
+fn assert_rebuilds_a_linear_function(domain: &Domain, frame: &gilo_image::Frame, layer: &BoundaryLayer) {
+    let u = |p: [f64; 2]| 0.3 + 2.0 * p[1] - 0.5 * p[0];
+    let mut image = gilo_image::Image::zeros(frame.width, frame.height, 1);
+    for (i, v) in image.data.iter_mut().enumerate() {
+        *v = u(frame.centre_of(i)) as f32;
+    }
+    let exact = image.clone();
+    for i in layer.corrected_pixels() {
+        image.data[i] = GARBAGE;
+    }
+    layer.apply(&mut image, &|z| u(domain.point_at(z)));
+    for i in layer.corrected_pixels() {
+        assert!((image.data[i] - exact.data[i]).abs() < 1e-5, "pixel {i}: {} for {}", image.data[i], exact.data[i]);
+    }
+}
+
 /// Narrow channels, where a function linear across the channel must be rebuilt exactly.
 /// - 6 pixels high: a pixel by one wall finds its first probe (2.5 pixels out) clear of the other
 ///   wall and its second (3.5 out) too close to it, so it takes the line through the first.
@@ -178,10 +204,7 @@ fn the_layer_falls_back_to_lines_in_narrow_channels() {
     let (size, px) = (64u32, 2.0 / 64.0);
     for rows in [6u32, 3] {
         // The bounding box is the channel's: y from 0 to `rows` pixels of 2/64, over 64 columns.
-        let top = f64::from(rows) * px;
-        let json =
-            format!(r#"{{"curves": [{{"points": [[-1, 0], [1, 0], [1, {top}], [-1, {top}]], "closed": true}}]}}"#);
-        let domain = Domain::from_json_str(&json).unwrap();
+        let domain = channel(rows, px);
         let frame = domain.grid(size, rows).unwrap();
         let interior = domain.interior(&frame);
         let layer = BoundaryLayer::new(&domain, &frame, &interior, px);
@@ -195,19 +218,7 @@ fn the_layer_falls_back_to_lines_in_narrow_channels() {
         let by_kind = if rows == 6 { layer.linear() } else { layer.gaps() };
         assert!(by_kind >= size as usize, "{rows} rows: {by_kind} pixels by the expected line");
         assert!(layer.skipped() <= 2 * rows as usize, "{rows} rows: {} left", layer.skipped());
-        let u = |p: [f64; 2]| 0.3 + 2.0 * p[1] - 0.5 * p[0];
-        let mut image = gilo_image::Image::zeros(size, rows, 1);
-        for (i, v) in image.data.iter_mut().enumerate() {
-            *v = u(frame.centre_of(i)) as f32;
-        }
-        let exact = image.clone();
-        for i in layer.corrected_pixels() {
-            image.data[i] = GARBAGE;
-        }
-        layer.apply(&mut image, &|z| u(domain.point_at(z)));
-        for i in layer.corrected_pixels() {
-            assert!((image.data[i] - exact.data[i]).abs() < 1e-5, "pixel {i}: {} for {}", image.data[i], exact.data[i]);
-        }
+        assert_rebuilds_a_linear_function(&domain, &frame, &layer);
     }
 }
 
@@ -218,9 +229,7 @@ fn the_layer_falls_back_to_lines_in_narrow_channels() {
 #[test]
 fn pixels_beyond_the_layer_in_a_thin_gap_take_the_line_between_the_walls() {
     let (size, rows, px) = (64u32, 5u32, 2.0 / 64.0);
-    let top = f64::from(rows) * px;
-    let json = format!(r#"{{"curves": [{{"points": [[-1, 0], [1, 0], [1, {top}], [-1, {top}]], "closed": true}}]}}"#);
-    let domain = Domain::from_json_str(&json).unwrap();
+    let domain = channel(rows, px);
     let frame = domain.grid(size, rows).unwrap();
     let interior = domain.interior(&frame);
     let layer = BoundaryLayer::new(&domain, &frame, &interior, 2.0 * px);
@@ -229,23 +238,9 @@ fn pixels_beyond_the_layer_in_a_thin_gap_take_the_line_between_the_walls() {
     let corrected: std::collections::HashSet<usize> = layer.corrected_pixels().collect();
     assert!(middle.iter().all(|i| corrected.contains(i)), "the middle row is corrected");
     assert!(layer.thin_gaps() >= middle.len(), "{} thin-gap pixels", layer.thin_gaps());
-    let u = |p: [f64; 2]| 0.3 + 2.0 * p[1] - 0.5 * p[0];
-    let mut image = gilo_image::Image::zeros(size, rows, 1);
-    for (i, v) in image.data.iter_mut().enumerate() {
-        *v = u(frame.centre_of(i)) as f32;
-    }
-    let exact = image.clone();
-    for i in layer.corrected_pixels() {
-        image.data[i] = GARBAGE;
-    }
-    layer.apply(&mut image, &|z| u(domain.point_at(z)));
-    for i in layer.corrected_pixels() {
-        assert!((image.data[i] - exact.data[i]).abs() < 1e-5, "pixel {i}: {} for {}", image.data[i], exact.data[i]);
-    }
+    assert_rebuilds_a_linear_function(&domain, &frame, &layer);
     // A channel wider than the threshold keeps its middle as the kernel gives it.
-    let wide = f64::from(2 * rows) * px;
-    let json = format!(r#"{{"curves": [{{"points": [[-1, 0], [1, 0], [1, {wide}], [-1, {wide}]], "closed": true}}]}}"#);
-    let domain = Domain::from_json_str(&json).unwrap();
+    let domain = channel(2 * rows, px);
     let frame = domain.grid(size, 2 * rows).unwrap();
     let layer = BoundaryLayer::new(&domain, &frame, &domain.interior(&frame), 2.0 * px);
     assert_eq!(layer.thin_gaps(), 0, "a channel of 10 pixels is no thin gap for a layer of 2");
