@@ -218,26 +218,28 @@ pub struct SplatWork {
     pub table_entries: f64,
 }
 
-/// The cost model's prices, in one pixel of a pair's splat (1.24 ns on the CPU path here):
-/// a pair's output lobe (its apply, binning and setup), a pixel of the conditional splat (its
-/// table read, taper and mask test, in f64), a table entry, and a kernel lobe of the conditional
-/// solve. Fitted by relative least squares to 54 solves of the shipped star and octopus (3000
-/// lobes each; 1, 4, 10 and 31 input lobes of widths 0.004 to 0.1; 128², 256² and 512²; unculled
-/// pairs; one run on the 2-core CPU): 1.24 ns and 0.86 µs a pair pixel and lobe, 5.7 ns, 0.64 ns
-/// and 1.29 µs a conditional pixel, entry and lobe. With them the model picked the faster
-/// method in 52 of the 54 solves; the two misses were 1.07× and 1.14× slower than the other.
-const PAIR_LOBE: f64 = 690.0;
-const CONDITIONAL_PIXEL: f64 = 4.5;
-const TABLE_ENTRY: f64 = 0.5;
-const CONDITIONAL_LOBE: f64 = 1040.0;
+/// The cost model's prices, in one pixel of a pair's splat (1.44 ns on the CPU path here): a
+/// kept pair (its output lobe's apply, binning and setup), an evaluated pair (the apply's test of
+/// it), a pixel of the conditional splat (its table read, taper and mask test, in f64), a table
+/// entry, and a kernel lobe of the conditional solve. Fitted by relative least squares to 108
+/// solves of the shipped star and octopus (3000 lobes each; 1, 4, 10 and 31 input lobes of
+/// widths 0.004 to 0.1; 128², 256² and 512²; pairs unculled and at mass 1e-6; two runs on the
+/// 2-core CPU): 1.44 ns a pair pixel, 0.66 µs a kept and 0.11 µs an evaluated pair, 6.0 ns a
+/// conditional pixel, 0.15 ns an entry and 1.36 µs a lobe. With them the model picked the faster
+/// method in 102 of the 108 solves; the misses cost 1.07–1.72×, all on solves under 30 ms.
+const PAIR_KEPT: f64 = 456.0;
+const PAIR_EVALUATED: f64 = 77.0;
+const CONDITIONAL_PIXEL: f64 = 4.2;
+const TABLE_ENTRY: f64 = 0.11;
+const CONDITIONAL_LOBE: f64 = 948.0;
 
 impl SplatWork {
-    /// The pairs' estimated cost, in pair pixels ([`PAIR_LOBE`]).
+    /// The pairs' estimated cost, in pair pixels (the prices above).
     pub fn pairs_cost(&self) -> f64 {
-        self.pair_pixels + PAIR_LOBE * self.pair_lobes
+        self.pair_pixels + PAIR_KEPT * self.pair_lobes + PAIR_EVALUATED * self.pairs_evaluated
     }
 
-    /// The conditional solve's estimated cost, in pair pixels ([`PAIR_LOBE`]).
+    /// The conditional solve's estimated cost, in pair pixels (the prices above).
     pub fn conditional_cost(&self) -> f64 {
         CONDITIONAL_PIXEL * self.conditional_pixels
             + TABLE_ENTRY * self.table_entries
@@ -329,8 +331,8 @@ impl ConditionalSplat {
             .map(|l| (l.span, l.mz, l.szz, l.weight, l.s2, l.pixels))
             .chain(self.off_image.iter().map(|&(span, mz, szz, w)| (span, mz, szz, w, szz, 0.0)))
             .collect();
-        // Unculled, a copy across a closed span's ends is formed only where it meets some kernel
-        // lobe of the span ([`SpanValues::input_for`]); the span's own lobes always are.
+        // A copy across a closed span's ends is paired only where it meets some kernel lobe of
+        // the span ([`SpanValues::input_for`]); the span's own lobes always are.
         let formed: Vec<Vec<bool>> = inputs
             .iter()
             .enumerate()
