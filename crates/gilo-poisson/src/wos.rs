@@ -46,6 +46,18 @@ impl WosOptions {
         Self { epsilon: 1e-3 * domain.diagonal(), max_steps: 10_000, footprint: Filter::Point }
     }
 
+    /// Options for accuracy references and the baseline compared with them: those of
+    /// [`WosOptions::for_domain`] with `ε = 10⁻⁴ × bbox diagonal`. A walk that stops at distance
+    /// `δ < ε` returns g at the closest point, not u there, which differs by about `δ ∂u/∂n`; where
+    /// g is steep and an arm thins to a few ε, that is a bias of the reference itself. On the
+    /// star's narrow spike (σ = 0.02, by its lower arm) at 128², 8192 walks each, the default ε's
+    /// solution differs from ε/10's by 1.41% interior rel L2 net of both runs' noise, about the
+    /// noise of 4096 walks, while ε/10 and ε/100 agree within the noise (0.00% net). A walk takes
+    /// 9.6 steps there instead of 5.9 (1.29× the time).
+    pub fn accurate(domain: &Domain) -> Self {
+        Self { epsilon: 1e-4 * domain.diagonal(), ..Self::for_domain(domain) }
+    }
+
     /// The same options with walks starting by `footprint`.
     pub fn with_footprint(self, footprint: Filter) -> Self {
         Self { footprint, ..self }

@@ -247,3 +247,39 @@ fn each_face_of_a_slit_keeps_its_own_values() {
     let (_, corner) = at([-0.95, -0.95]);
     assert!(corner.abs() < 0.1, "{corner}");
 }
+
+/// The default shell's bias where the star's arms thin to a few ε, which
+/// [`WosOptions::accurate`] removes: a narrow spike on the star's lower arm (σ = 0.02 in z),
+/// three solves of 8192 walks at 64² by ε, ε/10 (the accurate shell) and ε/100, compared pairwise
+/// by their squared difference net of both runs' noise (their standard errors).
+#[test]
+fn the_accurate_shell_removes_the_default_shells_bias_on_a_narrow_spike() {
+    let star = Domain::builtin("star").unwrap();
+    let spike = |z: f64| {
+        let d = (z - 0.7 + 0.5).rem_euclid(1.0) - 0.5;
+        4.0 * (-0.5 * d * d / 0.02f64.powi(2)).exp()
+    };
+    let (w, h, walks) = (64u32, 64u32, 8192u32);
+    let accurate = WosOptions::accurate(&star);
+    let solve = |epsilon: f64, seed: u64| {
+        wos::solve_with(&star, &spike, w, h, walks, seed, &WosOptions { epsilon, ..accurate }).unwrap()
+    };
+    let (default, tenth, hundredth) = (
+        solve(WosOptions::for_domain(&star).epsilon, 31),
+        solve(accurate.epsilon, 32),
+        solve(0.1 * accurate.epsilon, 33),
+    );
+    let net_difference = |a: &wos::WosSolution, b: &wos::WosSolution| {
+        let (mut diff2, mut noise2, mut norm2) = (0.0, 0.0, 0.0);
+        for k in 0..a.image.data.len() {
+            diff2 += f64::from(a.image.data[k] - b.image.data[k]).powi(2);
+            noise2 += f64::from(a.std_error.data[k]).powi(2) + f64::from(b.std_error.data[k]).powi(2);
+            norm2 += f64::from(b.image.data[k]).powi(2);
+        }
+        (diff2 - noise2).max(0.0).sqrt() / norm2.sqrt()
+    };
+    let (biased, converged) = (net_difference(&default, &tenth), net_difference(&tenth, &hundredth));
+    println!("net rel L2: ε against ε/10 {biased:.4}, ε/10 against ε/100 {converged:.4}");
+    assert!(biased > 0.006, "the default shell's bias shows: {biased}");
+    assert!(converged < 0.5 * biased, "the accurate shell has converged: {converged} against {biased}");
+}

@@ -3,7 +3,7 @@
 use super::{DomainRun, pct};
 use crate::boundary::{SpanValues, held_out_cases, slit_face_cases, spike_cases};
 use crate::solve::SolveSettings;
-use crate::{disk, wos};
+use crate::{WosOptions, disk, wos};
 use gilo_core::{GiloError, Result};
 use gilo_image::{Image, metrics};
 use gilo_raster::render::Backend;
@@ -91,8 +91,10 @@ impl DomainRun<'_> {
             let values = SpanValues::new(&g, &self.domain.z_spans())?;
             let f = |z: f64| values.eval(z);
             let (mut sweep, mut first) = (Vec::new(), None);
+            // The baseline walks with the reference's shell, so its error is noise, not bias.
+            let options = WosOptions::accurate(&self.domain);
             for &walks in &self.config.wos_walks {
-                let s = wos::solve(&self.domain, &f, size, size, walks, 100 + u64::from(walks))?;
+                let s = wos::solve_with(&self.domain, &f, size, size, walks, 100 + u64::from(walks), &options)?;
                 let e = metrics::rel_l2(&s.image, &r.image, Some(&mask))?;
                 sweep.push(WosPoint { walks, seconds: s.stats.seconds, rel_l2: e });
                 first.get_or_insert(s.image);

@@ -27,7 +27,7 @@ pub use accuracy::{CaseResult, WosPoint};
 
 use crate::boundary::SpanValues;
 use crate::solve::{Solution, SolveSettings, Solver};
-use crate::{Domain, disk, wos};
+use crate::{Domain, WosOptions, disk, wos};
 use gilo_core::synthetic::Rng;
 use gilo_core::{GiloError, Mixture, Result};
 use gilo_image::{Image, metrics};
@@ -209,14 +209,19 @@ impl<'a> DomainRun<'a> {
             let image = disk::closed_form_image(&f, size, size)?;
             return Ok(Reference { image, noise: 0.0, seconds: start.elapsed().as_secs_f64() });
         }
-        let s = wos::solve(&self.domain, &f, size, size, self.config.reference_walks, 7)?;
+        let options = WosOptions::accurate(&self.domain);
+        let s = wos::solve_with(&self.domain, &f, size, size, self.config.reference_walks, 7, &options)?;
         let noise = metrics::norm_ratio(&s.std_error, &s.image, Some(mask))?;
         Ok(Reference { image: s.image, noise, seconds: s.stats.seconds })
     }
 
     /// A label for the reference in captions.
     fn reference_label(&self) -> String {
-        if self.is_disk() { "closed form".into() } else { format!("WoS {} walks", self.config.reference_walks) }
+        if self.is_disk() {
+            "closed form".into()
+        } else {
+            format!("WoS {} walks, ε = 1e-4 of the diagonal", self.config.reference_walks)
+        }
     }
 }
 
