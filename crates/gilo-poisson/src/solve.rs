@@ -49,8 +49,8 @@ pub const DEFAULT_BUDGET: f64 = 1e-4;
 #[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
 pub enum SolveMethod {
     /// Where the splat runs on the CPU path ([`runs_on_cpu`]), `conditional` for boundary values
-    /// of at least [`AUTO_CONDITIONAL_LOBES`] lobes and, for fewer, whichever [`SplatWork`](crate::conditional::SplatWork)'s
-    /// cost model finds cheaper; `pairs` on a GPU.
+    /// of at least [`AUTO_CONDITIONAL_LOBES`] lobes and, for fewer, whichever the cost model of
+    /// [`SplatWork`](crate::conditional::SplatWork) finds cheaper; `pairs` on a GPU.
     #[default]
     Auto,
     /// The closed-form apply to output lobes, culled, then splatted (the paper's Fig. 8) on the
@@ -63,11 +63,11 @@ pub enum SolveMethod {
 }
 
 /// [`SolveMethod::Auto`] on the CPU takes the conditional solve from this many input lobes
-/// without weighing the two methods' work ([`SplatWork`](crate::conditional::SplatWork) costs `O(I·J)` to count). In the cost
-/// model's calibration (one run, CPU, unculled pairs, the shipped star and octopus, 3000 lobes
-/// each) the conditional solve was 4.6–23× faster for 31 random input lobes at 128², 256² and
-/// 512²; the demo's timing table (mass culling 1e-6 for the pairs) had it 3–11× faster for 100
-/// and 500.
+/// without weighing the two methods' work, which costs `O(I·J)` to count
+/// ([`SplatWork`](crate::conditional::SplatWork)). In the cost model's calibration (the shipped
+/// star and octopus, 3000 lobes each, CPU) the conditional solve was faster for 31 random input
+/// lobes at 128², 256² and 512²: 4.6–23× than unculled pairs, 1.2–2.3× than pairs culled at mass
+/// 1e-6. The demo's timing table had it 3–11× faster than culled pairs for 100 and 500.
 pub const AUTO_CONDITIONAL_LOBES: usize = 32;
 
 impl SolveMethod {
@@ -281,7 +281,8 @@ impl<'a> Solver<'a> {
 
     /// How this solver evaluates `K[g]` for boundary values `g` (the settings' method, resolved
     /// for the backend and, for [`SolveMethod::Auto`], for `g`: from [`AUTO_CONDITIONAL_LOBES`]
-    /// lobes the conditional solve, below it the cheaper by [`SplatWork`](crate::conditional::SplatWork)'s cost model).
+    /// lobes the conditional solve, below it the cheaper by the cost model of
+    /// [`SplatWork`](crate::conditional::SplatWork)).
     pub fn method_for(&self, g: &Mixture) -> Result<SolveMethod> {
         self.method_for_values(g.len(), &SpanValues::new(g, &self.domain.z_spans())?)
     }
