@@ -429,7 +429,7 @@ pub fn run(cmd: PoissonCommand) -> Result<(), GiloError> {
             let unit_seconds = solver.unit_response().map(|(_, t)| t);
             let layer = solver
                 .boundary_layer()
-                .map(|l| json!({"pixels": l.len(), "by_line": l.linear(), "across_gap": l.gaps(), "thin_gap": l.thin_gaps(), "left_as_solved": l.skipped()}));
+                .map(|l| json!({"pixels": l.len(), "by_line": l.linear(), "across_gap": l.gaps(), "thin_gap": l.thin_gaps(), "at_corner": l.corners(), "left_as_solved": l.skipped()}));
             println!(
                 "{}",
                 json!({"method": solver.method_for(&g)?.name(), "output_lobes": s.output.len(),

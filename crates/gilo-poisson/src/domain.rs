@@ -93,6 +93,63 @@ pub struct BoundaryPoint {
     pub curve: usize,
 }
 
+/// A convex corner of a closed curve: a vertex where the boundary turns by more than a given
+/// angle and the domain lies inside the wedge of its two edges (its interior angle is below π).
+/// Near it, the boundary values on the two edges fix u to first order ([`Corner::oblique`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Corner {
+    /// The vertex.
+    pub vertex: [f64; 2],
+    /// Unit directions from the vertex along its two edges: the incoming edge walked back, then
+    /// the outgoing one.
+    pub edges: [[f64; 2]; 2],
+    /// The two edges' lengths.
+    pub lengths: [f64; 2],
+    /// `z` at the vertex, from each edge's side (they differ only at the wrap of the curve's span).
+    z_vertex: [f64; 2],
+    /// `dz/ds` walking away from the vertex along each edge: `∓1/L`.
+    dz_ds: [f64; 2],
+}
+
+impl Corner {
+    /// The oblique coordinates `(s₁, s₂)` of `p`, `p − v = s₁e₁ + s₂e₂`, when both are positive
+    /// and within their edges (`p` lies in the wedge, and its feet `v + s_k e_k` on the edges).
+    /// A linear function `u` has `u(p) = u(v + s₁e₁) + u(v + s₂e₂) − u(v)`, and a linear function
+    /// is harmonic: so this rule from the boundary values alone is exact for linear u and misses
+    /// a smooth u by `O(s₁ s₂ |∇²u|)`.
+    pub fn oblique(&self, p: [f64; 2]) -> Option<[f64; 2]> {
+        let [e1, e2] = self.edges;
+        let det = e1[0] * e2[1] - e1[1] * e2[0];
+        let d = [p[0] - self.vertex[0], p[1] - self.vertex[1]];
+        let s = [(d[0] * e2[1] - d[1] * e2[0]) / det, (e1[0] * d[1] - e1[1] * d[0]) / det];
+        (s[0] > 0.0 && s[1] > 0.0 && s[0] <= self.lengths[0] && s[1] <= self.lengths[1]).then_some(s)
+    }
+
+    /// `z` of the boundary point at distance `s` from the vertex along edge `edge` (0 or 1).
+    pub fn z_along(&self, edge: usize, s: f64) -> f64 {
+        self.z_vertex[edge] + self.dz_ds[edge] * s
+    }
+
+    /// `z` at the vertex.
+    pub fn z_at_vertex(&self) -> f64 {
+        self.z_vertex[1]
+    }
+
+    /// The sine of the wedge's angle: the distance to edge `k` is `s_j · sin α` for `j ≠ k`.
+    pub fn sin_angle(&self) -> f64 {
+        let [e1, e2] = self.edges;
+        (e1[0] * e2[1] - e1[1] * e2[0]).abs()
+    }
+}
+
+/// The narrowest wedge [`Domain::convex_corners`] reports (radians): below it the oblique
+/// coordinates lose their precision.
+const MIN_CORNER_ANGLE: f64 = 1e-3;
+
+/// Where [`Domain::convex_corners`] tests the wedge's inside: this fraction of the shorter edge
+/// along the bisector.
+const CORNER_PROBE: f64 = 1e-3;
+
 /// A validated domain with its segment hierarchy; see the [module docs](self).
 #[derive(Debug, Clone)]
 pub struct Domain {
@@ -379,6 +436,42 @@ impl Domain {
             }
         }
         inside
+    }
+
+    /// The convex corners of the closed curves where the boundary turns by more than `min_turn`
+    /// radians (so the wedge's interior angle is below `π − min_turn`): the domain holds the
+    /// wedge's bisector next to the vertex. Reflex corners (the domain outside the wedge) and the
+    /// vertices of open curves are not corners here.
+    pub fn convex_corners(&self, min_turn: f64) -> Vec<Corner> {
+        let mut corners = Vec::new();
+        for (k, out) in self.segs.iter().enumerate() {
+            let (first, count) = out.ring;
+            if out.twin.is_some() || count < 3 {
+                continue;
+            }
+            let incoming = &self.segs[first + (k - first + count - 1) % count];
+            let v = out.a;
+            let e1 = [(incoming.a[0] - v[0]) / incoming.len, (incoming.a[1] - v[1]) / incoming.len];
+            let e2 = [(out.b[0] - v[0]) / out.len, (out.b[1] - v[1]) / out.len];
+            let angle = (e1[0] * e2[0] + e1[1] * e2[1]).clamp(-1.0, 1.0).acos();
+            if !(MIN_CORNER_ANGLE..std::f64::consts::PI - min_turn).contains(&angle) {
+                continue;
+            }
+            let bisector = [e1[0] + e2[0], e1[1] + e2[1]];
+            let step = CORNER_PROBE * incoming.len.min(out.len) / bisector[0].hypot(bisector[1]);
+            if !self.contains([v[0] + step * bisector[0], v[1] + step * bisector[1]]) {
+                continue;
+            }
+            let l = self.total_length;
+            corners.push(Corner {
+                vertex: v,
+                edges: [e1, e2],
+                lengths: [incoming.len, out.len],
+                z_vertex: [(incoming.s0 + incoming.len) / l, out.s0 / l],
+                dz_ds: [-1.0 / l, 1.0 / l],
+            });
+        }
+        corners
     }
 
     /// The pixel grid `W×H` over this domain's bbox.

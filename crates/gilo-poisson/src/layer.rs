@@ -32,6 +32,17 @@
 //! reads a corrected value or the far side of a slit. Pixels whose closest point (or far wall)
 //! is a slit's tip are left too.
 //!
+//! **Convex corners.** Where a closed curve turns by more than [`CORNER_TURN`] at a vertex `v`
+//! with the domain inside the wedge of its edges `e₁`, `e₂` ([`Domain::convex_corners`]), the
+//! normal's probes come close to the other edge. A layer pixel whose closest point lies on the
+//! two edges, with oblique coordinates `x − v = s₁e₁ + s₂e₂` within twice its probe's `q` of the
+//! vertex, takes the corner rule `R(x) = g(v + s₁e₁) + g(v + s₂e₂) − g(v)`, exact for a linear
+//! u, plus `(s₁s₂/q²)(u(p) − R(p))` from one probe `p = v + q(e₁ + e₂)` on the bisector, a first
+//! probe's distance from both edges (the `s₁s₂` term, which vanishes on both edges, is the one
+//! the edges cannot fix). Without a usable probe, `R` alone. Measured on the shipped open curve
+//! at 128², the worst pixel of Re (x+iy)³ went from 6.1% of the peak (at the square's corner) to
+//! 3.7% (inside, the kernel's); on the occluder from 3.7% to 1.5%.
+//!
 //! The gap's line matters where a domain is thinner than a few reference pixels, where no probe
 //! fits and the kernel cannot resolve the harmonic measure: on a quick octopus kernel (64², 1200
 //! lobes) at 128², 1172 of 2180 layer pixels were left, and the interior rel L2 on x² − y²,
@@ -79,6 +90,14 @@ const PROBE_CLEARANCE: f64 = 0.95;
 /// line between the walls' values too (module docs).
 pub const THIN_GAP_WIDTHS: f64 = 3.0;
 
+/// The corner rule holds within this many of its probe's oblique coordinates `q` of the vertex
+/// (in both oblique coordinates); farther along an edge, in a channel say, the normal's
+/// interpolation or a gap's line takes over.
+const CORNER_REACH: f64 = 2.0;
+
+/// A pixel's closest point is on a corner's edges when their distance matches to this many pixels.
+const CORNER_MATCH: f64 = 1e-9;
+
 /// A pixel centre this close to the boundary (in pixels) is on it: its value is `g(z*)`.
 const ON_BOUNDARY: f64 = 1e-9;
 
@@ -100,17 +119,18 @@ pub fn layer_width(bbox: [f64; 4], width: u32, height: u32) -> f64 {
     ((x1 - x0) / f64::from(width)).max((y1 - y0) / f64::from(height))
 }
 
-/// One corrected pixel: `u[pixel] = weight_g · g(z) + weight_far · g(z_far) + Σ weight · image[tap]`
-/// (`weight_far` is 0 but across a gap).
+/// One corrected pixel: `u[pixel] = Σ weight · g(z) + Σ weight · image[tap]` over its boundary
+/// values `(z, weight)` (one along the normal, two across a gap, up to six at a corner) and its
+/// taps; unused slots weigh 0.
 #[derive(Debug, Clone, Copy)]
 struct LayerPixel {
     pixel: u32,
-    z: f64,
-    weight_g: f64,
-    z_far: f64,
-    weight_far: f64,
+    values: [(f64, f64); 6],
     taps: [(u32, f64); 8],
 }
+
+/// An unused boundary-value slot of a [`LayerPixel`].
+const NO_VALUE: (f64, f64) = (0.0, 0.0);
 
 /// How a layer pixel is interpolated along its normal.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -121,6 +141,19 @@ enum Interpolation {
     Line,
     /// The line between g at the two walls of a gap at most twice the first probe's distance wide.
     Gap,
+    /// The corner rule: g at the pixel's feet on a convex corner's two edges, less g at the vertex.
+    Corner,
+}
+
+/// The boundary turns by more than this (radians) at a vertex that the layer treats as a corner:
+/// 20°, so that polygons standing for smooth curves keep the normal interpolation.
+pub const CORNER_TURN: f64 = std::f64::consts::PI / 9.0;
+
+/// The distance from `p` to the segment from `v` along the unit direction `e` for `len`.
+fn distance_to_edge(p: [f64; 2], v: [f64; 2], e: [f64; 2], len: f64) -> f64 {
+    let d = [p[0] - v[0], p[1] - v[1]];
+    let t = (d[0] * e[0] + d[1] * e[1]).clamp(0.0, len);
+    (d[0] - t * e[0]).hypot(d[1] - t * e[1])
 }
 
 /// Sphere tracing stops this close to the far wall of a gap (pixels).
@@ -167,6 +200,8 @@ pub struct BoundaryLayer {
     /// Corrected pixels beyond the layer in a gap narrower than [`THIN_GAP_WIDTHS`] layer
     /// widths: the line between g at the two walls.
     thin_gaps: usize,
+    /// Corrected pixels by a convex corner, whose probes were unusable: the corner rule.
+    corners: usize,
 }
 
 impl BoundaryLayer {
@@ -186,10 +221,7 @@ impl BoundaryLayer {
         let at_tip = |c: usize, z: f64| tips.iter().any(|&(curve, tip)| curve == c && (z - tip).abs() < TIP_Z);
         let plain = |i: usize, b: &crate::domain::BoundaryPoint| LayerPixel {
             pixel: i as u32,
-            z: b.z,
-            weight_g: 1.0,
-            z_far: 0.0,
-            weight_far: 0.0,
+            values: [(b.z, 1.0), NO_VALUE, NO_VALUE, NO_VALUE, NO_VALUE, NO_VALUE],
             taps: [(0, 0.0); 8],
         };
         // The line between the walls' values through pixel `i` (closest point `b`, off the
@@ -202,7 +234,10 @@ impl BoundaryLayer {
             if at_tip(far.curve, far.z) {
                 return None;
             }
-            Some(LayerPixel { weight_g: s / (d + s), z_far: far.z, weight_far: d / (d + s), ..plain(i, b) })
+            Some(LayerPixel {
+                values: [(b.z, s / (d + s)), (far.z, d / (d + s)), NO_VALUE, NO_VALUE, NO_VALUE, NO_VALUE],
+                ..plain(i, b)
+            })
         };
         // Pixels beyond the layer in a gap narrower than `thin_gap`.
         let thin: Vec<Option<LayerPixel>> = near
@@ -216,6 +251,51 @@ impl BoundaryLayer {
         // Probes read the kernel's solution, also at a thin gap's pixels (every corrected value
         // is computed from the uncorrected image).
         let outside_layer = |i: usize| interior[i] && near[i].is_none_or(|b| b.distance >= width);
+        // The corner rule (module docs) for pixel `i` whose closest point `b` lies on the two
+        // edges of a convex corner, the nearest such corner.
+        let corners = domain.convex_corners(CORNER_TURN);
+        let at_corner = |i: usize, b: &crate::domain::BoundaryPoint| -> Option<LayerPixel> {
+            let x = frame.centre_of(i);
+            let on_edges = |c: &&crate::domain::Corner| {
+                let near = (0..2)
+                    .map(|k| distance_to_edge(x, c.vertex, c.edges[k], c.lengths[k]))
+                    .fold(f64::INFINITY, f64::min);
+                (near - b.distance).abs() <= CORNER_MATCH * pixel
+            };
+            // The oblique coordinate q of the corner's probe on the bisector, a first probe's
+            // distance from both edges.
+            let reach = |c: &crate::domain::Corner| t1 / c.sin_angle();
+            let near_vertex = |c: &&crate::domain::Corner| {
+                c.oblique(x).is_some_and(|s| s[0].max(s[1]) <= CORNER_REACH * reach(c)) && on_edges(c)
+            };
+            let distance = |c: &&crate::domain::Corner| (x[0] - c.vertex[0]).hypot(x[1] - c.vertex[1]);
+            let corner = corners.iter().filter(near_vertex).min_by(|a, b| distance(a).total_cmp(&distance(b)))?;
+            let rule = |[s1, s2]: [f64; 2], weight: f64| {
+                [(corner.z_along(0, s1), weight), (corner.z_along(1, s2), weight), (corner.z_at_vertex(), -weight)]
+            };
+            let s = corner.oblique(x)?;
+            let [a, b1, c] = rule(s, 1.0);
+            // The probe's misfit to the rule gives the s₁s₂ term, scaled by s₁s₂/q².
+            let q = reach(corner);
+            let probe = [
+                corner.vertex[0] + q * (corner.edges[0][0] + corner.edges[1][0]),
+                corner.vertex[1] + q * (corner.edges[0][1] + corner.edges[1][1]),
+            ];
+            let usable = corner.oblique(probe).is_some()
+                && domain.closest_point_if_within(probe, PROBE_CLEARANCE * t1).is_none();
+            let taps = bilinear_taps(frame, probe)
+                .filter(|taps| usable && taps.iter().all(|&(k, _)| outside_layer(k as usize)));
+            let Some(taps) = taps else {
+                return Some(LayerPixel { values: [a, b1, c, NO_VALUE, NO_VALUE, NO_VALUE], ..plain(i, b) });
+            };
+            let scale = s[0] * s[1] / (q * q);
+            let [d, e, f] = rule([q, q], -scale);
+            let mut weighted = [(0u32, 0.0f64); 8];
+            for (slot, &(k, w)) in weighted.iter_mut().zip(&taps) {
+                *slot = (k, scale * w);
+            }
+            Some(LayerPixel { values: [a, b1, c, d, e, f], taps: weighted, ..plain(i, b) })
+        };
         // A corrected pixel, and how it is interpolated.
         let layer_pixel = |i: usize, b: &crate::domain::BoundaryPoint| -> Option<(LayerPixel, Interpolation)> {
             if at_tip(b.curve, b.z) {
@@ -224,6 +304,11 @@ impl BoundaryLayer {
             let d = b.distance;
             if d <= ON_BOUNDARY * pixel {
                 return Some((plain(i, b), Interpolation::Quadratic));
+            }
+            // By a convex corner, the corner rule (its error is third order in the distances
+            // to the edges; the normal's probes would come close to the other edge).
+            if let Some(p) = at_corner(i, b) {
+                return Some((p, Interpolation::Corner));
             }
             let x = frame.centre_of(i);
             let n = [(x[0] - b.point[0]) / d, (x[1] - b.point[1]) / d];
@@ -255,7 +340,14 @@ impl BoundaryLayer {
             for (slot, (tap, w)) in taps.iter_mut().zip(probes.iter().flat_map(|(t, l)| t.map(|(k, w)| (k, l * w)))) {
                 *slot = (tap, w);
             }
-            Some((LayerPixel { weight_g, taps, ..plain(i, b) }, kind))
+            Some((
+                LayerPixel {
+                    values: [(b.z, weight_g), NO_VALUE, NO_VALUE, NO_VALUE, NO_VALUE, NO_VALUE],
+                    taps,
+                    ..plain(i, b)
+                },
+                kind,
+            ))
         };
         let in_layer: Vec<Option<(LayerPixel, Interpolation)>> = near
             .par_iter()
@@ -264,10 +356,11 @@ impl BoundaryLayer {
             .collect();
         let skipped = in_layer.iter().filter(|p| p.is_none()).count();
         let count = |kind: Interpolation| in_layer.iter().flatten().filter(|(_, k)| *k == kind).count();
-        let (linear, gaps) = (count(Interpolation::Line), count(Interpolation::Gap));
+        let (linear, gaps, at_corners) =
+            (count(Interpolation::Line), count(Interpolation::Gap), count(Interpolation::Corner));
         let thin_gaps = thin.iter().flatten().count();
         let pixels = in_layer.into_iter().flatten().map(|(p, _)| p).chain(thin.into_iter().flatten()).collect();
-        Self { pixels, skipped, linear, gaps, thin_gaps }
+        Self { pixels, skipped, linear, gaps, thin_gaps, corners: at_corners }
     }
 
     /// The layer of `kernel` on `domain` over `frame`: its width is one pixel of the kernel's
@@ -317,6 +410,12 @@ impl BoundaryLayer {
         self.thin_gaps
     }
 
+    /// Corrected pixels by a convex corner whose probes were unusable, so u is the corner rule
+    /// from g on the corner's two edges (module docs).
+    pub fn corners(&self) -> usize {
+        self.corners
+    }
+
     /// Replaces the layer's pixels of the one-channel `image` (a solve of the boundary values
     /// `g(z)`) by their normal interpolation. Every tap lies outside the layer, so the order of
     /// the pixels does not matter.
@@ -327,8 +426,8 @@ impl BoundaryLayer {
             .map(|p| {
                 let taps = p.taps.iter().filter(|&&(_, w)| w != 0.0);
                 let far: f64 = taps.map(|&(k, w)| w * f64::from(image.data[k as usize])).sum();
-                let across = if p.weight_far != 0.0 { p.weight_far * g(p.z_far) } else { 0.0 };
-                (p.weight_g * g(p.z) + across + far) as f32
+                let near: f64 = p.values.iter().filter(|&&(_, w)| w != 0.0).map(|&(z, w)| w * g(z)).sum();
+                (near + far) as f32
             })
             .collect();
         for (p, v) in self.pixels.iter().zip(corrected) {

@@ -4,7 +4,7 @@
 
 use gilo_poisson::Domain;
 use gilo_poisson::harmonic::Harmonic;
-use gilo_poisson::layer::{BoundaryLayer, THIN_GAP_WIDTHS};
+use gilo_poisson::layer::{BoundaryLayer, CORNER_TURN, THIN_GAP_WIDTHS};
 
 /// Boundary samples behind the exact boundary values.
 const BOUNDARY_SAMPLES: usize = 1 << 16;
@@ -15,8 +15,13 @@ const GARBAGE: f32 = 1e3;
 /// The layer of `width_px` output pixels on `name` at `w × h`, applied to the exact image of
 /// every test function whose layer pixels were overwritten (and whose pixels outside the domain
 /// are NaN, which no tap may read): `(function, rel L2 over the layer, worst pixel over max |f|)`.
-fn rebuilt_rim(name: &str, (w, h): (u32, u32), width_px: f64) -> (BoundaryLayer, Vec<(Harmonic, f64, f64)>) {
-    let domain = Domain::builtin(name).unwrap();
+fn rebuilt_rim(name: &str, size: (u32, u32), width_px: f64) -> (BoundaryLayer, Vec<(Harmonic, f64, f64)>) {
+    rebuilt_rim_of(&Domain::builtin(name).unwrap(), size, width_px)
+}
+
+/// [`rebuilt_rim`] on any domain.
+fn rebuilt_rim_of(domain: &Domain, (w, h): (u32, u32), width_px: f64) -> (BoundaryLayer, Vec<(Harmonic, f64, f64)>) {
+    let domain = domain.clone();
     let frame = domain.grid(w, h).unwrap();
     let interior = domain.interior(&frame);
     let pixel = frame.pixel_size()[0].abs().max(frame.pixel_size()[1].abs());
@@ -244,4 +249,82 @@ fn pixels_beyond_the_layer_in_a_thin_gap_take_the_line_between_the_walls() {
     let frame = domain.grid(size, 2 * rows).unwrap();
     let layer = BoundaryLayer::new(&domain, &frame, &domain.interior(&frame), 2.0 * px);
     assert_eq!(layer.thin_gaps(), 0, "a channel of 10 pixels is no thin gap for a layer of 2");
+}
+
+/// A closed polygon of `points` (JSON pairs).
+fn polygon(points: &str) -> Domain {
+    Domain::from_json_str(&format!(r#"{{"curves": [{{"points": {points}, "closed": true}}]}}"#)).unwrap()
+}
+
+/// Only sharp convex vertices are corners: none on the smooth built-ins, the square's four on
+/// the domains inside it (the occluder's wall is a hole, so its corners are reflex), and five of
+/// an L-shape's six.
+#[test]
+fn convex_corners_are_the_sharp_vertices_the_domain_lies_inside() {
+    // The star's and the octopus's arm tips are vertices where their polygons turn by more than
+    // 20° (the star's 2048-gon by 23°, its tips' radius of curvature 0.007), but their edges are
+    // shorter than a pixel at 128², so no pixel has its feet on both and takes the rule.
+    for (name, count) in [("disk", 0), ("star", 8), ("octopus", 24), ("square", 4), ("occluder", 4), ("open-curve", 4)]
+    {
+        let domain = Domain::builtin(name).unwrap();
+        assert_eq!(domain.convex_corners(CORNER_TURN).len(), count, "{name}");
+        let frame = domain.grid(128, 128).unwrap();
+        let layer = BoundaryLayer::new(&domain, &frame, &domain.interior(&frame), frame.pixel_size()[0]);
+        let expected = if count == 4 { 1 } else { 0 };
+        assert_eq!(layer.corners().min(1), expected, "{name}: {} corner pixels", layer.corners());
+    }
+    let l_shape = polygon("[[-1, -1], [1, -1], [1, 0], [0, 0], [0, 1], [-1, 1]]");
+    let corners = l_shape.convex_corners(CORNER_TURN);
+    assert_eq!(corners.len(), 5);
+    assert!(corners.iter().all(|c| c.vertex != [0.0, 0.0]), "the reflex vertex is no corner");
+    // Clockwise, the same corners.
+    let clockwise = polygon("[[-1, 1], [0, 1], [0, 0], [1, 0], [1, -1], [-1, -1]]");
+    assert_eq!(clockwise.convex_corners(CORNER_TURN).len(), 5);
+    // The feet's z: walking away from the vertex along each edge.
+    let square = Domain::builtin("square").unwrap();
+    for c in square.convex_corners(CORNER_TURN) {
+        for k in 0..2 {
+            let foot = [c.vertex[0] + 0.25 * c.edges[k][0], c.vertex[1] + 0.25 * c.edges[k][1]];
+            let z = c.z_along(k, 0.25);
+            let at = square.point_at(z);
+            assert!(
+                (at[0] - foot[0]).hypot(at[1] - foot[1]) < 1e-12,
+                "corner {:?} edge {k}: {at:?} for {foot:?}",
+                c.vertex
+            );
+        }
+        let v = square.point_at(c.z_at_vertex());
+        assert!((v[0] - c.vertex[0]).hypot(v[1] - c.vertex[1]) < 1e-12);
+    }
+}
+
+/// Near a convex corner both probes are too close to the other edge, so those layer pixels were
+/// left as the kernel gave them (on the shipped open curve the worst pixel of Re (x+iy)³, 6.1%
+/// of the peak, was a square's corner). The corner rule rebuilds them from g on the two edges:
+/// exactly for a linear function, and a harmonic one to a few 10⁻³ of its peak, on shapes no
+/// kernel was fitted to (an L-shape with a reflex corner and a triangle of 30°, 60° and 90°).
+/// At the square's corners at 64² the worst layer pixel of Re (x+iy)³ went from 2.1e-3 (by the
+/// normal's line) to 4.4e-4; the triangle's 30° corner, where the rule reaches farthest
+/// (twice its probe's distance, 1/sin 30° first probes), reads 6.1e-3.
+#[test]
+fn the_layer_rebuilds_convex_corners_from_the_two_edges() {
+    // The triangle's grid has square pixels over its 2 × 1.155 bounding box.
+    let shapes = [
+        ("square", Domain::builtin("square").unwrap(), (64, 64)),
+        ("L-shape", polygon("[[-1, -1], [1, -1], [1, 0], [0, 0], [0, 1], [-1, 1]]"), (64, 64)),
+        ("triangle", polygon("[[-1, -1], [1, -1], [-1, 0.1547005383792515]]"), (64, 37)),
+    ];
+    for (name, domain, size) in shapes {
+        let worst_bound = if name == "triangle" { 8e-3 } else { 1e-3 };
+        let (layer, errors) = rebuilt_rim_of(&domain, size, 1.5);
+        println!("{name}: {} pixels corrected, {} at corners, {} left", layer.len(), layer.corners(), layer.skipped());
+        assert!(layer.corners() >= 4, "{name}: {} corner pixels", layer.corners());
+        assert!(layer.skipped() * 20 < layer.len(), "{name}: {} of {} left", layer.skipped(), layer.len());
+        for (f, rel, worst) in errors {
+            println!("  {}: rel L2 {rel:.2e}, worst {worst:.2e}", f.name());
+            assert!(rel <= 2e-3 && worst <= worst_bound, "{name} {}: {rel} / {worst}", f.name());
+        }
+        let frame = domain.grid(size.0, size.1).unwrap();
+        assert_rebuilds_a_linear_function(&domain, &frame, &layer);
+    }
 }
