@@ -554,7 +554,13 @@ impl<'a> Fitter<'a> {
         if grads.iter().any(|g| !g.is_finite()) {
             return Err(GiloError::NonFinite(format!("gradient at iteration {}", self.state.iteration)));
         }
+        let means = self.state.params.group_range(Group::Mean);
+        let before = self.state.params.data[means.clone()].to_vec();
         self.state.adam.step(&mut self.state.params.data, &grads)?;
+        let dim = self.state.params.dim;
+        for (mean, before) in self.state.params.data[means].chunks_exact_mut(dim).zip(before.chunks_exact(dim)) {
+            self.slicer.wrap_mean(before, mean);
+        }
         Ok(value)
     }
 
@@ -606,7 +612,12 @@ impl<'a> Fitter<'a> {
                 keep[i] = false;
             }
             self.state.adam.retain_lobes(&keep, &mut self.state.params.data)?;
-            let child_params = Params::with_weight_scale(&children, self.state.params.weight_scale)?;
+            let mut child_params = Params::with_weight_scale(&children, self.state.params.weight_scale)?;
+            // Two children per parent, in order; each stays in its parent's periodic cell.
+            let (means, dim) = (child_params.group_range(Group::Mean), child_params.dim);
+            for (j, mean) in child_params.data[means].chunks_exact_mut(dim).enumerate() {
+                self.slicer.wrap_mean(parents.lobe(j / 2).mean, mean);
+            }
             self.state.adam.append_lobes(&child_params.data, &mut self.state.params.data)?;
         }
         self.state.grad_accum = vec![0.0; self.state.params.len()];

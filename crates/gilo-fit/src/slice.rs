@@ -30,7 +30,8 @@
 //! A slice may also be restricted to one [`ZSpan`] of a fixed coordinate that lives on `[0, 1)`
 //! split into spans (the boundary parameter of a domain with several curves): only the lobes
 //! whose mean, taken modulo 1, lies in the span are sliced (at that reduced mean), with period
-//! `hi − lo` on a closed span and none on an open one, so that spans never share a lobe.
+//! `hi − lo` on a closed span and none on an open one, so that spans never share a lobe. The
+//! fitter keeps a lobe in its span as it moves ([`crate::slicer::Slicer::wrap_mean`]).
 //!
 //! A slice may finally be **folded** ([`Folding`]): the function on the kept coordinates is
 //! the sum of every sliced lobe and its images under point maps `x ↦ ±x + o` (a point

@@ -84,6 +84,11 @@ pub trait Slicer: Sync {
     fn keep_prepared(&self) -> bool {
         true
     }
+    /// Called after each optimiser step with a lobe's mean before the step (`before`) and after
+    /// it (`mean`): a slicer whose slices see lobes through periodic images may move `mean` by
+    /// a period, leaving every slice as it was, so that the lobe stays in the cell it was in.
+    /// Nothing by default.
+    fn wrap_mean(&self, _before: &[f64], _mean: &mut [f64]) {}
 }
 
 /// A single 2D image over a world rectangle (default `[0, 1]²`): fitting a 2D mixture directly
@@ -278,5 +283,24 @@ impl Slicer for VolumeSlicer {
     fn bounds(&self) -> Vec<[f64; 2]> {
         let [x0, y0, x1, y1] = self.domain;
         vec![[x0, x1], [y0, y1], [0.0, 1.0]]
+    }
+    /// A lobe stays in the span it was in: a span's slices take each lobe's z modulo 1, so a lobe
+    /// stepping past its span's end would otherwise join the next span (another curve) and leave
+    /// its own, where its mass then goes missing. Stepping into another span from a closed one,
+    /// it comes back by its span's period, which its slices do not see (they hold its images at
+    /// `z ± (hi − lo)`); from an open span it stays at the end. A lobe that stays in its span is
+    /// left as it is (so a domain of one curve fits as before, to the bit).
+    fn wrap_mean(&self, before: &[f64], mean: &mut [f64]) {
+        let own = span_of(&self.spans, before[2]);
+        if self.spans.is_empty() || span_of(&self.spans, mean[2]) == own {
+            return;
+        }
+        let span = self.spans[own];
+        let reduced = mean[2] - (before[2] - before[2].rem_euclid(1.0));
+        mean[2] = if span.closed {
+            span.lo + (reduced - span.lo).rem_euclid(span.period())
+        } else {
+            reduced.clamp(span.lo, span.hi - f64::EPSILON)
+        };
     }
 }

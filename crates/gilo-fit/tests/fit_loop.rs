@@ -411,3 +411,44 @@ fn lazy_slices_alternate_kinds_and_growth_to_a_count() {
     let cap = FitConfig { budget: Budget::GrowTo(0), ..cfg };
     assert!(Fitter::new(&volume, cap, Backend::Cpu).is_err());
 }
+
+/// A lobe that steps past its span's end comes back by the span's period (its slices see it
+/// through its images at `z ± (hi − lo)`), so it stays in its span. Before, a span took each lobe
+/// by its z modulo 1: a lobe of the last span stepping past 1 joined the first span, and its own
+/// span's slices lost it (on the open curve, a slit's lobes by a tip at z = 1 went missing).
+/// Here the truth is span b's lobe at z = 0.62, which b's slices by its end see at 1.02; the fit
+/// starts from one lobe at 0.97, which the slices pull up past 1.
+#[test]
+fn a_lobe_stepping_past_its_spans_end_stays_in_its_span() {
+    use gilo_fit::slice::ZSpan;
+    let spans = vec![ZSpan { lo: 0.0, hi: 0.6, closed: true }, ZSpan { lo: 0.6, hi: 1.0, closed: true }];
+    let cov = [0.02, 0.0, 0.0, 0.0, 0.02, 0.0, 0.0, 0.0, 0.03 * 0.03];
+    let mut truth = Mixture::new(3, 1).unwrap();
+    truth.push(&[0.05], &[0.5, 0.5, 0.62], &cov).unwrap();
+    let k = 40;
+    let slices: Vec<Image> = (0..k)
+        .map(|i| {
+            let z = (i as f64 + 0.5) / k as f64;
+            let mut sum = Mixture::new(2, 1).unwrap();
+            if z >= 0.6 {
+                for shift in [-0.4, 0.0, 0.4] {
+                    sum.extend_from(&ops::condition_on(&truth, &[2], &[z + shift]).unwrap()).unwrap();
+                }
+            }
+            render(&sum, 16, 16)
+        })
+        .collect();
+    let slicer = VolumeSlicer::new(slices, None).unwrap().with_z_spans(spans).unwrap();
+    let mut start = Mixture::new(3, 1).unwrap();
+    start.push(&[0.05], &[0.5, 0.5, 0.97], &cov).unwrap();
+    let cfg = FitConfig { batch: 8, ..quick(Budget::Lobes(1), 300) };
+    let mut fitter = Fitter::from_mixture(&slicer, cfg, &start, Backend::Cpu).unwrap();
+    fitter.run(None, &no_stop(), &mut |_| {}).unwrap();
+    let fitted = fitter.mixture().unwrap();
+    let after = fitter.evaluate().unwrap();
+    let z = fitted.lobe(0).mean[2];
+    println!("z 0.97 → {z:.4}, rel L2 {:.3}", after.rel_l2);
+    assert_eq!(fitted.len(), 1);
+    assert!((0.6..1.0).contains(&z) && (z - 0.62).abs() < 0.02, "the lobe left its span or missed the truth: z = {z}");
+    assert!(after.rel_l2 < 0.1, "rel L2 {}", after.rel_l2);
+}
