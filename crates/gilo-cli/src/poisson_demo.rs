@@ -38,7 +38,7 @@ pub struct PoissonDemoArgs {
     #[arg(long, default_value = "gilo-poisson-demo")]
     out: PathBuf,
     /// Recompute the WoS references and refit every kernel instead of using the shipped ones
-    /// (the shipped ones were made this way: about 20 minutes for the disk, 12 for the star, 3–10
+    /// (the shipped ones were made this way: about 20 minutes for the disk, 12 for the star, 4–12
     /// for the occluder and the open curve, and up to 16 for the octopus here).
     #[arg(long)]
     refit: bool,
