@@ -49,8 +49,9 @@ fn edit_header(file: &[u8], from: &str, to: &str) -> Vec<u8> {
 
 /// `tests/data/legacy_occluder_v1.safetensors` was written by the `gilo-poisson-reference`
 /// writer (`gilo poisson reference --domain occluder --res 9 --z-bins 8 --walks 20 --seed 3`).
-/// It reads with the values of a run today, and files older still, with `periodic` instead of
-/// `z_spans`, read as one span over [0, 1).
+/// It reads with the values of a run today, but in the bin that straddles the square's span end
+/// (bin 6, since runs read only its own span's exits there), and files older still, with
+/// `periodic` instead of `z_spans`, read as one span over [0, 1).
 #[test]
 fn files_of_the_older_format_still_read() {
     let file = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/legacy_occluder_v1.safetensors");
@@ -59,7 +60,16 @@ fn files_of_the_older_format_still_read() {
     let opts = WosOptions::for_domain(&occ).with_footprint(Filter::Pixel);
     let now = reference::harmonic_measure_with(&occ, 9, 9, 8, 20, 3, &opts).unwrap();
     assert_eq!(old.domain, None);
-    assert_eq!(ReferenceVolume { domain: now.domain.clone(), ..old.clone() }, now);
+    let bins = reference::SpanBins::new(&occ.z_spans(), 8);
+    let whole: Vec<usize> = (0..8).filter(|&b| bins.is_whole(b)).collect();
+    assert_eq!(whole, [0, 1, 2, 3, 4, 5, 7]);
+    let keep = |r: &ReferenceVolume| ReferenceVolume {
+        slices: whole.iter().map(|&b| r.slices[b].clone()).collect(),
+        domain: None,
+        ..r.clone()
+    };
+    assert_eq!(keep(&old), keep(&now));
+    assert_ne!(old.slices[6], now.slices[6], "the straddling bin reads its own span's exits only");
     let bytes = std::fs::read(&file).unwrap();
     let n = u64::from_le_bytes(bytes[..8].try_into().unwrap()) as usize;
     let header = std::str::from_utf8(&bytes[8..8 + n]).unwrap();
@@ -165,4 +175,34 @@ fn shipped_recipes_use_the_default_bins() {
         let domain = Domain::builtin(name).unwrap();
         assert_eq!(reference::default_z_bins(&domain, recipe.res, recipe.res).unwrap(), recipe.z_bins, "{name}");
     }
+}
+
+/// A bin that straddles the end of a curve's span holds that curve's density only, over its part
+/// of the bin. Exits drawn with density 0.8/0.33 on a span `[0, 0.33)` and 0.2/0.67 on
+/// `[0.33, 1)`: bin 3 of 10 (`[0.3, 0.4)`, its centre on the second span, 0.7 of it there) must
+/// read the second span's density. Blending the first span's sliver over the whole bin read
+/// 0.867 (0.03 · 2.42 + 0.07 · 0.30, over 0.1), nearly three times the density.
+#[test]
+fn a_bin_across_two_spans_reads_its_own_spans_density() {
+    use gilo_poisson::reference::SpanBins;
+    let spans = [ZSpan { lo: 0.0, hi: 0.33, closed: true }, ZSpan { lo: 0.33, hi: 1.0, closed: true }];
+    let bins = SpanBins::new(&spans, 10);
+    let mut rng = gilo_core::synthetic::Rng::new(3);
+    let walks = 1_000_000u32;
+    let mut counts = [0u32; 10];
+    for _ in 0..walks {
+        let z = if rng.uniform(0.0, 1.0) < 0.8 { rng.uniform(0.0, 0.33) } else { rng.uniform(0.33, 1.0) };
+        if let Some(b) = bins.bin(z) {
+            counts[b] += 1;
+        }
+    }
+    let (first, second) = (0.8 / 0.33, 0.2 / 0.67);
+    for (b, &count) in counts.iter().enumerate() {
+        let expected = if b < 3 { first } else { second };
+        let density = bins.density(b, count, walks);
+        assert!((density / expected - 1.0).abs() < 0.02, "bin {b}: {density} for {expected}");
+    }
+    // The sliver [0.3, 0.33) of the first span is no bin's.
+    assert_eq!(bins.bin(0.31), None);
+    assert_eq!(bins.bin(0.35), Some(3));
 }

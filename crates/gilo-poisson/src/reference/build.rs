@@ -83,7 +83,12 @@ pub fn harmonic_measure(
 ///
 /// For interior pixel `x` and bin `b` (`z ∈ [b/B, (b+1)/B)`), the density is
 /// `P_b(x) = n_b(x) / (N·Δz)` with `n_b` the number of the `N` walks that exit in bin `b` and
-/// `Δz = 1/B`, so `Σ_b P_b Δz = 1` and `u(x) ≈ Σ_b P_b(x) g(z_b) Δz`. With the `Pixel`
+/// `Δz = 1/B`, so `Σ_b P_b Δz = 1` and `u(x) ≈ Σ_b P_b(x) g(z_b) Δz`. A bin that straddles the
+/// end of a curve's span belongs to the span of its centre `z_b` (as its slice does in the fit):
+/// it counts only the walks that exit on that span, over the width `Δz_b` it has there, so that
+/// `P_b` is that curve's density, not a blend with the next curve's over the whole bin (the open
+/// curve's first bin of the slit, 0.61 of it on the slit, read the density by the left tip 39%
+/// low; the occluder's first bin of the wall, 0.78 on it, 22% low). The other span's sliver of the bin is left out. With the `Pixel`
 /// footprint the walks start uniformly over the pixel box ∩ Ω, so `P_b` is the pixel's average
 /// density. Capped walks count at their nearest boundary point. Exterior pixels are 0.
 pub fn harmonic_measure_with(
@@ -113,11 +118,19 @@ pub fn harmonic_measure_part(
         return Err(GiloError::InvalidArgument("z_bins must be at least 1".into()));
     }
     let grid = domain.grid(spec.width, spec.height)?;
-    let bin = |z: f64| ((z * z_bins as f64) as usize).min(z_bins - 1);
+    let bins = SpanBins::new(&domain.z_spans(), z_bins);
     let run = PixelRun { domain, grid: &grid, shard, walks: spec.walks, seed: spec.seed, opts: &spec.options };
-    let (hist, stats) = run_pixels(&run, || vec![0u32; z_bins], |h: &mut Vec<u32>, z| h[bin(z)] += 1)?;
+    let (hist, stats) = run_pixels(
+        &run,
+        || vec![0u32; z_bins],
+        |h: &mut Vec<u32>, z| {
+            if let Some(b) = bins.bin(z) {
+                h[b] += 1;
+            }
+        },
+    )?;
     tracing::info!(%shard, seconds = stats.seconds, walks_per_s = stats.walks_per_second(), "WoS reference computed");
-    let scale = z_bins as f64 / f64::from(spec.walks);
+
     let n = hist.len();
     let mut values = vec![0f32; z_bins * n];
     let mut mask = vec![0f32; n];
@@ -125,7 +138,7 @@ pub fn harmonic_measure_part(
         if let Some(h) = h {
             mask[t] = 1.0;
             for (b, &count) in h.iter().enumerate() {
-                values[b * n + t] = (f64::from(count) * scale) as f32;
+                values[b * n + t] = bins.density(b, count, spec.walks) as f32;
             }
         }
     }
@@ -145,4 +158,54 @@ pub fn harmonic_measure_part(
             options: spec.options,
         },
     })
+}
+
+/// The z bins of a reference over the boundary's spans: bin `b` covers `[b/B, (b+1)/B)` of the
+/// span of its centre, and only that part (see [`harmonic_measure_with`]).
+#[derive(Debug, Clone)]
+pub struct SpanBins {
+    spans: Vec<crate::domain::ZSpan>,
+    /// The span of each bin's centre.
+    span_of_bin: Vec<usize>,
+    /// The fraction of each bin inside the span of its centre (1 but where a span ends inside it).
+    width_fractions: Vec<f64>,
+}
+
+impl SpanBins {
+    /// `z_bins` bins over `spans` (sorted, covering `[0, 1)`).
+    pub fn new(spans: &[crate::domain::ZSpan], z_bins: usize) -> Self {
+        let b = z_bins as f64;
+        let span_of_bin: Vec<usize> =
+            (0..z_bins).map(|k| crate::domain::span_of(spans, (k as f64 + 0.5) / b)).collect();
+        let width_fractions = span_of_bin
+            .iter()
+            .enumerate()
+            .map(|(k, &c)| {
+                let (lo, hi) = (k as f64 / b, (k + 1) as f64 / b);
+                let inside = hi.min(spans[c].hi) - lo.max(spans[c].lo);
+                if lo >= spans[c].lo && hi <= spans[c].hi { 1.0 } else { (inside * b).clamp(0.0, 1.0) }
+            })
+            .collect();
+        Self { spans: spans.to_vec(), span_of_bin, width_fractions }
+    }
+
+    /// The bin of an exit at `z` in `[0, 1)`, or `None` when `z` lies on another span than its
+    /// bin's centre.
+    pub fn bin(&self, z: f64) -> Option<usize> {
+        let k = ((z * self.span_of_bin.len() as f64) as usize).min(self.span_of_bin.len() - 1);
+        (self.width_fractions[k] == 1.0 || crate::domain::span_of(&self.spans, z) == self.span_of_bin[k]).then_some(k)
+    }
+
+    /// Whether bin `b` lies wholly inside one span (else it straddles a span's end).
+    pub fn is_whole(&self, b: usize) -> bool {
+        self.width_fractions[b] == 1.0
+    }
+
+    /// The density of `count` of `walks` exits in bin `b`: `count / (walks · Δz_b)`, `Δz_b` the
+    /// bin's width on its span.
+    pub fn density(&self, b: usize, count: u32, walks: u32) -> f64 {
+        let scale = self.span_of_bin.len() as f64 / f64::from(walks);
+        let f = self.width_fractions[b];
+        f64::from(count) * if f < 1.0 { scale / f } else { scale }
+    }
 }

@@ -10,7 +10,9 @@ pub mod build;
 pub mod file;
 mod legacy;
 
-pub use build::{ReferenceSpec, default_z_bins, harmonic_measure, harmonic_measure_part, harmonic_measure_with};
+pub use build::{
+    ReferenceSpec, SpanBins, default_z_bins, harmonic_measure, harmonic_measure_part, harmonic_measure_with,
+};
 pub use file::WosProvenance;
 
 use crate::domain::ZSpan;
