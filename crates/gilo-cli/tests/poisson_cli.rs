@@ -237,9 +237,10 @@ const SLIT_ANGLE_BOUNDS: (f64, f64) = (0.036, 0.045);
 /// Per domain: bounds beyond 0.05 of the boundary and over the whole interior for the normalised
 /// solve (`u = K[g] / K[1]`, the default), each a little above what was measured, and for the
 /// kernel's own unit response `K[1]` (unnormalised, f ≡ 1), which guards the fit itself.
-/// Normalised, measured: disk 0.3–1.1% over the interior, occluder 0.3–1.1%, open-curve
-/// 0.3–1.4% (its kernel fitted with two-faced slits, cut in the splat, and its lobes kept in
-/// their spans; 1.8% before that; 1.6% on Re (x+iy)³ beyond the inset, guarded at 2.5%) and star 0.3–0.6% (its kernel fitted to 256 z bins at
+/// Normalised, measured: disk 0.3–1.1% over the interior, occluder 0.3–1.0%, open-curve
+/// 0.3–1.4% (its kernel fitted with two-faced slits, cut in the splat, its lobes kept in their
+/// spans and its reference's bin across the spans' junction read per span; 1.8% before; 1.5% on
+/// Re (x+iy)³ beyond the inset, guarded at 2.5%) and star 0.3–0.6% (its kernel fitted to 256 z bins at
 /// 128² at 16 slices a step; 0.3–1.2% at 8, and the 128-bin one at 64² read 0.4–2.9%), all
 /// within the 2%. Beyond the inset the star reads 0.5–3.7%: its x² − y² is small in the
 /// body, where the arms meet (7.9% at 8 slices a step), and is guarded at 4.5%. The octopus

@@ -126,9 +126,10 @@ pub const STAR_RECIPE: KernelRecipe = KernelRecipe { res: 128, z_bins: 256, walk
 
 /// The recipe of the `occluder` kernel shipped with `gilo poisson demo`: the CLI defaults
 /// (`gilo poisson reference --res 64`, 128 bins, then `gilo poisson fit --gaussians 1200`).
-/// Refitted once the fit kept each lobe in its span (the wall's and the square's): against WoS
-/// at 4096 walks (ε = 1e-4 of the diagonal), 128², 1.16 / 1.94 / 1.72% on the wide lobe, the
-/// narrow spike and the sum, against 1.19 / 1.94 / 1.77% before.
+/// Refitted once the fit kept each lobe in its span (the wall's and the square's) and the
+/// reference bin across the two spans read the wall's density only: against WoS at 4096 walks
+/// (ε = 1e-4 of the diagonal), 128², 1.13 / 1.96 / 1.50% on the wide lobe, the narrow spike and
+/// the sum, against 1.19 / 1.94 / 1.77% before (1.16 / 1.94 / 1.72% with the wrap alone).
 pub const COMPLEX_RECIPE: KernelRecipe = KernelRecipe { res: 64, ..DISK_RECIPE };
 
 /// The recipe of the `open-curve` kernel shipped with `gilo poisson demo`: the occluder's, with
@@ -140,13 +141,17 @@ pub const COMPLEX_RECIPE: KernelRecipe = KernelRecipe { res: 64, ..DISK_RECIPE }
 /// peak, at the slit's left tip), 8000 iterations at 64² (slice rel L2 0.100 → 0.092, but
 /// 1.3 / 3.1 / 2.7% against WoS) nor a cut starting three bands from the tips instead of one
 /// (1.2 / 3.0 / 2.5%, Re (x+iy)³ 2.3%): the narrow spike sits on the left wall beside that tip,
-/// and its error lies between the two. Since the fit keeps each lobe in its span
-/// ([`gilo_fit::slicer::Slicer::wrap_mean`]; before, the slit's lobes stepping past z = 1 at the
-/// left tip became the square's), the same recipe reads 1.22 / 2.83 / 1.98% and 2.00%, and
-/// 1.16 / 1.35 / 0.32% on x² − y², Re (x+iy)³ and eˣ cos y (1.14 / 1.73 / 0.31% before; WoS
-/// at 4096 walks with ε = 1e-4 of the diagonal). Not kept either: 16 slices a step (2.69% on
-/// the spike but 2.78% on the sum and 3.3% on Re (x+iy)³) and a 48000-walk reference (its
-/// kernel's own share of the slice error did not fall: 0.097 against 0.096).
+/// and its error lies between the two. That error was the fit's, at the left tip, which is
+/// where the slit's span ends: the slit's lobes stepping past z = 1 became the square's (now
+/// [`gilo_fit::slicer::Slicer::wrap_mean`] keeps them), and the reference bin holding the
+/// square's span end, 0.61 of it on the slit, read the slit's density there 39% low (now
+/// [`crate::reference::SpanBins`]). With both, the same recipe reads 1.24 / 2.27 / 1.81% and
+/// 1.98% on opposite faces (WoS at 4096 walks with ε = 1e-4 of the diagonal, 128²; the spike
+/// 1.53% net of the reference's noise), and 1.05 / 1.36 / 0.31% on x² − y², Re (x+iy)³ and
+/// eˣ cos y (1.14 / 1.73 / 0.31% before); with the wrap alone 1.22 / 2.83 / 1.98%. Not kept
+/// either: 16 slices a step (2.69% on the spike but 2.78% on the sum and 3.3% on Re (x+iy)³)
+/// and a 48000-walk reference (its kernel's own share of the slice error did not fall: 0.097
+/// against 0.096).
 pub const OPEN_CURVE_RECIPE: KernelRecipe = KernelRecipe { lobes: 3000, ..COMPLEX_RECIPE };
 
 /// The recipe of the `octopus` kernel shipped with `gilo poisson demo`: the CLI defaults at
