@@ -200,7 +200,7 @@ pub struct BoundaryLayer {
     /// Corrected pixels beyond the layer in a gap narrower than [`THIN_GAP_WIDTHS`] layer
     /// widths: the line between g at the two walls.
     thin_gaps: usize,
-    /// Corrected pixels by a convex corner, whose probes were unusable: the corner rule.
+    /// Corrected pixels near a convex corner: the corner rule.
     corners: usize,
 }
 
@@ -410,8 +410,8 @@ impl BoundaryLayer {
         self.thin_gaps
     }
 
-    /// Corrected pixels by a convex corner whose probes were unusable, so u is the corner rule
-    /// from g on the corner's two edges (module docs).
+    /// Corrected pixels near a convex corner, so u is the corner rule from g on the corner's
+    /// two edges (module docs).
     pub fn corners(&self) -> usize {
         self.corners
     }
