@@ -42,14 +42,23 @@ pub struct PoissonDemoArgs {
     /// for the occluder and the open curve, and up to 16 for the octopus here).
     #[arg(long)]
     refit: bool,
-    /// Resolution of the accuracy images.
-    #[arg(long, default_value_t = DemoConfig::default().size)]
-    size: u32,
-    /// Walks per pixel of the star's reference solve.
-    #[arg(long, default_value_t = DemoConfig::default().reference_walks)]
-    reference_walks: u32,
-    /// Image sizes of the solve-time table.
-    #[arg(long, value_delimiter = ',', default_value = "256,1024")]
+    /// Image sides of the accuracy and exact-solution checks, comma-separated; the first is also
+    /// the culling ablation's.
+    #[arg(long, value_delimiter = ',', default_value = "128,256")]
+    sizes: Vec<u32>,
+    /// Walks per pixel of the WoS reference solves (every domain but the disk), one per size or
+    /// one for all, comma-separated; one set of walks serves every boundary case of a size. At
+    /// the defaults the accuracy step takes about an hour on 2 cores (the square's domains most
+    /// of it); `--sizes 128 --reference-walks 4096` takes about 10 minutes.
+    #[arg(long, value_delimiter = ',', default_value = "16384")]
+    reference_walks: Vec<u32>,
+    /// Which pixels each size's reference runs on, one per size or one for all: every k-th in
+    /// flat order (a sheared lattice at widths k does not divide), errors taken over those; 1 for
+    /// all. The default 1,5 gives 256² the walks per pixel of 128² in 0.8× its time.
+    #[arg(long, value_delimiter = ',', default_value = "1,5")]
+    reference_strides: Vec<u32>,
+    /// Image sides of the solve-time table.
+    #[arg(long, value_delimiter = ',', default_value = "128,512")]
     timing_sizes: Vec<u32>,
     /// The steps to run, comma-separated, of accuracy, spikes, harmonic, culling, timings and
     /// baselines (default: all; they run once each, in that order).
@@ -94,8 +103,9 @@ pub fn run(a: PoissonDemoArgs) -> Result<(), GiloError> {
     let start = Instant::now();
     std::fs::create_dir_all(&a.out).map_err(|e| GiloError::Io(e).in_file(&a.out))?;
     let config = DemoConfig {
-        size: a.size,
-        reference_walks: a.reference_walks,
+        sizes: a.sizes.clone(),
+        reference_walks: a.reference_walks.clone(),
+        reference_strides: a.reference_strides.clone(),
         timing_sizes: a.timing_sizes.clone(),
         steps: if a.steps.is_empty() {
             Step::ALL.to_vec()

@@ -55,7 +55,7 @@ fn demo_page_references_images_and_plots_that_parse() {
         assert!(image.width > 0 && image.height > 0 && image.data.iter().all(|v| v.is_finite()), "{src}");
     }
     for name in ["ours", "reference", "error_ours"] {
-        assert!(images.iter().any(|s| s == &format!("star/case0_{name}.png")), "star {name}");
+        assert!(images.iter().any(|s| s == &format!("star/case0_24_{name}.png")), "star {name}");
     }
 
     let plots = svgs(&html);

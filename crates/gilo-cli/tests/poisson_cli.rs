@@ -312,7 +312,7 @@ fn demo_writes_a_complete_report() {
         "demo",
         "--out",
         &out.display().to_string(),
-        "--size",
+        "--sizes",
         "40",
         "--reference-walks",
         "128",
@@ -353,7 +353,7 @@ fn demo_writes_a_complete_report() {
         for (k, h) in harmonic.iter().enumerate() {
             let err = h["rel_l2"].as_f64().unwrap();
             assert!(err.is_finite() && err < 0.2, "{domain}: {h}");
-            assert!(out.join(domain).join(format!("harmonic_error_{}.png", k + 1)).exists(), "{domain}: {h}");
+            assert!(out.join(domain).join(format!("harmonic_error_{}_40.png", k + 1)).exists(), "{domain}: {h}");
         }
         let conditional = culling[6]["rel_l2_vs_unculled"].as_f64().unwrap();
         assert!(conditional < 1e-3, "{domain}: the conditional solve moved u by {conditional}");
@@ -361,14 +361,18 @@ fn demo_writes_a_complete_report() {
         assert_eq!(timings.len(), 8);
         assert!(timings.iter().all(|t| t["cpu_conditional_seconds"].as_f64().is_some_and(|s| s > 0.0)));
         assert_eq!(r["baselines"].as_array().unwrap().len(), 3);
-        for f in
-            ["case0_ours.png", "case0_wos.png", "case0_reference.png", "case0_error_ours.png", "case2_error_wos.png"]
-        {
+        for f in [
+            "case0_40_ours.png",
+            "case0_40_wos.png",
+            "case0_40_reference.png",
+            "case0_40_error_ours.png",
+            "case2_40_error_wos.png",
+        ] {
             assert!(out.join(domain).join(f).exists(), "{domain}/{f}");
         }
     }
     let html = std::fs::read_to_string(out.join("report.html")).unwrap();
-    assert!(html.contains("<svg") && html.contains("disk/case1_ours.png") && !html.contains("NaN"));
+    assert!(html.contains("<svg") && html.contains("disk/case1_40_ours.png") && !html.contains("NaN"));
 }
 
 /// `gilo poisson fit` shares the checkpointed loop of `gilo fit`: a finished fit removes its

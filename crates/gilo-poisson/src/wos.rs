@@ -310,6 +310,7 @@ pub fn solve(
 
 /// The WoS estimate `u(x) = (1/N) Σ_n g(z_n)` at every interior pixel centre (the Monte Carlo
 /// baseline), with Welford's running mean and variance. Non-finite `g` values are an error.
+/// It is [`solve_many_with`] with one boundary function.
 pub fn solve_with(
     domain: &Domain,
     boundary: &(dyn Fn(f64) -> f64 + Sync),
@@ -319,35 +320,101 @@ pub fn solve_with(
     seed: u64,
     opts: &WosOptions,
 ) -> Result<WosSolution> {
+    let mut solutions = solve_many_with(domain, &[boundary], width, height, walks_per_pixel, seed, opts)?;
+    Ok(solutions.remove(0))
+}
+
+/// [`solve_with`] for several boundary functions from the same walks: solution `k` is the one
+/// `solve_with` gives `boundaries[k]` with the same seed, to the bit, for the cost of one run
+/// (the walks, not `g`, take the time). Every solution carries the run's statistics. The
+/// solutions' noise is correlated across `k`; each one's own mean and standard error are those
+/// of an independent run. It is [`solve_many_on`] over every pixel.
+pub fn solve_many_with<F: Fn(f64) -> f64 + Sync>(
+    domain: &Domain,
+    boundaries: &[F],
+    width: u32,
+    height: u32,
+    walks_per_pixel: u32,
+    seed: u64,
+    opts: &WosOptions,
+) -> Result<Vec<WosSolution>> {
+    solve_many_on(domain, boundaries, width, height, Shard::WHOLE, walks_per_pixel, seed, opts)
+}
+
+/// [`solve_many_with`] on the pixels of one [`Shard`] of the grid (flat index `p ≡ K mod N`,
+/// a sheared lattice of every N-th pixel where N does not divide the width): those pixels get
+/// the values of the whole run, to the bit (each pixel draws its own stream), and the others 0,
+/// with a standard error of 0.
+#[allow(clippy::too_many_arguments)]
+pub fn solve_many_on<F: Fn(f64) -> f64 + Sync>(
+    domain: &Domain,
+    boundaries: &[F],
+    width: u32,
+    height: u32,
+    shard: Shard,
+    walks_per_pixel: u32,
+    seed: u64,
+    opts: &WosOptions,
+) -> Result<Vec<WosSolution>> {
     let grid = domain.grid(width, height)?;
-    // (count, mean, M2, all finite)
-    let run = PixelRun { domain, grid: &grid, shard: Shard::WHOLE, walks: walks_per_pixel, seed, opts };
+    let run = PixelRun { domain, grid: &grid, shard, walks: walks_per_pixel, seed, opts };
     let (acc, stats) = run_pixels(
         &run,
-        || (0u32, 0f64, 0f64, true),
-        |a: &mut (u32, f64, f64, bool), z| {
-            let v = boundary(z);
-            a.3 &= v.is_finite();
-            a.0 += 1;
-            let delta = v - a.1;
-            a.1 += delta / f64::from(a.0);
-            a.2 += delta * (v - a.1);
+        || vec![Welford::default(); boundaries.len()],
+        |a: &mut Vec<Welford>, z| {
+            for (w, g) in a.iter_mut().zip(boundaries) {
+                w.push(g(z));
+            }
         },
     )?;
-    if acc.iter().flatten().any(|a| !a.3) {
+    if acc.iter().flatten().flatten().any(|w| !w.finite) {
         return Err(GiloError::NonFinite("the boundary function returned a non-finite value".into()));
     }
     let n = f64::from(walks_per_pixel);
-    let mean: Vec<f32> = acc.iter().map(|a| a.map_or(0.0, |a| a.1 as f32)).collect();
-    let err: Vec<f32> = acc
-        .iter()
-        .map(|a| a.map_or(0.0, |a| if a.0 > 1 { (a.2 / (n - 1.0) / n).sqrt() as f32 } else { 0.0 }))
-        .collect();
-    Ok(WosSolution {
-        image: Image::from_data(width, height, 1, mean)?,
-        std_error: Image::from_data(width, height, 1, err)?,
-        stats,
-    })
+    let pixels: Vec<usize> = shard.units(grid.pixels()).collect();
+    (0..boundaries.len())
+        .map(|k| {
+            let of = |f: &dyn Fn(&Welford) -> f64| -> Vec<f32> {
+                let mut image = vec![0.0; grid.pixels()];
+                for (&p, a) in pixels.iter().zip(&acc) {
+                    image[p] = a.as_ref().map_or(0.0, |a| f(&a[k]) as f32);
+                }
+                image
+            };
+            let mean = of(&|w| w.mean);
+            let err = of(&|w| if w.count > 1 { (w.m2 / (n - 1.0) / n).sqrt() } else { 0.0 });
+            Ok(WosSolution {
+                image: Image::from_data(width, height, 1, mean)?,
+                std_error: Image::from_data(width, height, 1, err)?,
+                stats,
+            })
+        })
+        .collect()
+}
+
+/// Welford's running mean and sum of squared deviations of one pixel's values.
+#[derive(Debug, Clone, Copy)]
+struct Welford {
+    count: u32,
+    mean: f64,
+    m2: f64,
+    finite: bool,
+}
+
+impl Default for Welford {
+    fn default() -> Self {
+        Self { count: 0, mean: 0.0, m2: 0.0, finite: true }
+    }
+}
+
+impl Welford {
+    fn push(&mut self, v: f64) {
+        self.finite &= v.is_finite();
+        self.count += 1;
+        let delta = v - self.mean;
+        self.mean += delta / f64::from(self.count);
+        self.m2 += delta * (v - self.mean);
+    }
 }
 
 /// A one-line throughput summary of `walks` walks from each of the W×H interior pixels of

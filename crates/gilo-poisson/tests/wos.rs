@@ -283,3 +283,39 @@ fn the_accurate_shell_removes_the_default_shells_bias_on_a_narrow_spike() {
     assert!(biased > 0.006, "the default shell's bias shows: {biased}");
     assert!(converged < 0.5 * biased, "the accurate shell has converged: {converged} against {biased}");
 }
+
+/// One run for several boundary functions gives each the solution of its own run with the
+/// same seed, mean and standard error to the bit, and the statistics of one run; on a lattice of
+/// pixels it gives those pixels the same bits.
+#[test]
+fn many_boundary_functions_share_one_run_bit_for_bit() {
+    let d = Domain::builtin("occluder").unwrap();
+    let opts = WosOptions::accurate(&d);
+    let bump = |z: f64| (-(z - 0.3f64).powi(2) / 0.001).exp();
+    let step = |z: f64| if z < 0.5 { 1.0 } else { -2.0 };
+    let functions: [&(dyn Fn(f64) -> f64 + Sync); 3] = [&g, &bump, &step];
+    let many = wos::solve_many_with(&d, &functions, 12, 10, 64, 5, &opts).unwrap();
+    assert_eq!(many.len(), 3);
+    for (f, shared) in functions.iter().zip(&many) {
+        let own = wos::solve_with(&d, f, 12, 10, 64, 5, &opts).unwrap();
+        assert_eq!(shared.image.data, own.image.data);
+        assert_eq!(shared.std_error.data, own.std_error.data);
+        assert_eq!(shared.stats.counts, own.stats.counts);
+        assert!(own.image.data.iter().any(|v| *v != 0.0));
+    }
+    assert_ne!(many[0].image.data, many[1].image.data);
+    // On every third pixel only: those pixels as in the whole run, to the bit, the others 0.
+    let third = gilo_core::io::Shard::new(0, 3).unwrap();
+    let lattice = wos::solve_many_on(&d, &functions, 12, 10, third, 64, 5, &opts).unwrap();
+    for (part, whole) in lattice.iter().zip(&many) {
+        for p in 0..whole.image.data.len() {
+            let (v, e) = if p % 3 == 0 { (whole.image.data[p], whole.std_error.data[p]) } else { (0.0, 0.0) };
+            assert_eq!((part.image.data[p], part.std_error.data[p]), (v, e), "pixel {p}");
+        }
+    }
+    assert!(lattice[0].stats.counts.walks < many[0].stats.counts.walks / 2);
+    let nan = |_: f64| f64::NAN;
+    let with_nan: [&(dyn Fn(f64) -> f64 + Sync); 2] = [&g, &nan];
+    let err = wos::solve_many_with(&d, &with_nan, 4, 4, 4, 5, &opts).unwrap_err();
+    assert!(err.to_string().contains("non-finite"), "{err}");
+}

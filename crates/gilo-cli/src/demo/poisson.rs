@@ -24,8 +24,9 @@ const REFERENCE_DOMAINS: [&str; 2] = ["disk", "star"];
 /// Solves every domain and adds the section.
 pub(super) fn section(a: &DemoArgs, out: &Path, page: &mut HtmlPage) -> Result<Value, GiloError> {
     let config = DemoConfig {
-        size: a.size,
-        reference_walks: a.reference_walks,
+        sizes: vec![a.size],
+        reference_walks: vec![a.reference_walks],
+        reference_strides: vec![1],
         wos_walks: vec![1, 4, 16],
         timing_sizes: Vec::new(),
         steps: vec![Step::Accuracy, Step::Harmonic],

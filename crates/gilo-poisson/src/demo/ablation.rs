@@ -15,7 +15,7 @@ impl DomainRun<'_> {
     /// Pairs kept, change and solve time of each culling policy and rasteriser budget for 500
     /// input lobes; on the disk also the MSE change against the closed form.
     pub(super) fn culling(&self, page: &mut HtmlPage) -> Result<Value> {
-        let size = self.config.size;
+        let size = self.first_size();
         let g = random_input(500, 5)?;
         let mask = self.mask(size)?;
         let mass = |eps: f64| CullPolicy { mass_eps: Some(eps), sigma_k: None };

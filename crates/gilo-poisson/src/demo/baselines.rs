@@ -4,7 +4,7 @@ use super::{DomainRun, pct};
 use crate::baselines::VertexBaseline;
 use crate::baselines::gauss1d::Gaussians1d;
 use crate::baselines::haar::HaarTopK;
-use crate::boundary::{SpanValues, held_out_cases};
+use crate::boundary::held_out_cases;
 use crate::solve::SolveSettings;
 use gilo_core::Result;
 use gilo_image::metrics;
@@ -22,21 +22,21 @@ impl DomainRun<'_> {
         let k_gauss = (floats / (3 * nv * nv)).max(1);
         let haar = HaarTopK::build(&volume, nv, nv, k_haar)?;
         let gauss = Gaussians1d::build(&volume, nv, nv, k_gauss)?;
-        let mask = self.mask(res)?;
+        let mask = self.error_mask(res)?;
         let mut errors: Vec<(String, usize, Vec<f64>)> = vec![
             (format!("ours ({} 3D lobes)", self.kernel.len()), floats, vec![]),
             (format!("Haar top-{k_haar} per vertex ({nv}×{nv})"), haar.floats(), vec![]),
             (format!("{k_gauss} 1D Gaussians per vertex ({nv}×{nv})"), gauss.floats(), vec![]),
         ];
         let cases = held_out_cases()?;
-        for (_, g) in &cases {
-            let r = self.reference(g, res, &mask)?;
-            let values = SpanValues::new(g, &self.domain.z_spans())?;
-            let f = |z: f64| values.eval(z);
+        let values = self.case_values(&cases)?;
+        let functions: Vec<_> = values.iter().map(|v| move |z: f64| v.eval(z)).collect();
+        let references = self.references(&functions, res, &mask)?;
+        for (((_, g), f), r) in cases.iter().zip(&functions).zip(&references) {
             let ours = self.solve(g, res, &SolveSettings::exact(Backend::Cpu))?;
             errors[0].2.push(metrics::rel_l2(&ours.image, &r.image, Some(&mask))?);
-            errors[1].2.push(metrics::rel_l2(&haar.solve(&f), &r.image, Some(&mask))?);
-            errors[2].2.push(metrics::rel_l2(&gauss.solve(&f), &r.image, Some(&mask))?);
+            errors[1].2.push(metrics::rel_l2(&haar.solve(f), &r.image, Some(&mask))?);
+            errors[2].2.push(metrics::rel_l2(&gauss.solve(f), &r.image, Some(&mask))?);
         }
         let mut header = vec!["method", "floats"];
         header.extend(cases.iter().map(|(n, _)| *n));

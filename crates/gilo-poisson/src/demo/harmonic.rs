@@ -11,11 +11,19 @@ use gilo_report::HtmlPage;
 use serde_json::{Value, json};
 
 impl DomainRun<'_> {
-    /// Every non-constant [`Harmonic`] at the demo size: rel L2 and worst pixel over the interior
-    /// and beyond [`CHECK_INSET`](crate::harmonic::CHECK_INSET), the rim's mean signed error, and
-    /// the error maps.
+    /// Every non-constant [`Harmonic`] at each of the demo's sizes: rel L2 and worst pixel over
+    /// the interior and beyond [`CHECK_INSET`](crate::harmonic::CHECK_INSET), the rim's mean
+    /// signed error, and the error maps.
     pub(super) fn harmonic(&self, page: &mut HtmlPage) -> Result<Value> {
-        let size = self.config.size;
+        let mut out = Vec::new();
+        for &size in &self.config.sizes {
+            out.extend(self.harmonic_at(size, page)?);
+        }
+        Ok(json!(out))
+    }
+
+    /// [`Self::harmonic`] at size² pixels: its rows, and its section on `page`.
+    fn harmonic_at(&self, size: u32, page: &mut HtmlPage) -> Result<Vec<Value>> {
         let (mut rows, mut out, mut images) = (Vec::new(), Vec::new(), Vec::new());
         let solver = self.solver(size, &SolveSettings::exact(Backend::Cpu))?;
         let no_layer =
@@ -26,7 +34,7 @@ impl DomainRun<'_> {
             let seconds = start.elapsed().as_secs_f64();
             let without_layer = harmonic::check(&no_layer, f, SAMPLES, INSET)?.all.rel_l2;
             let peak = f.exact_image(&self.domain, size, size)?.max_abs();
-            let src = self.write_image(&c.error, &format!("harmonic_error_{k}.png"), [0.0, 0.1 * peak])?;
+            let src = self.write_image(&c.error, &format!("harmonic_error_{k}_{size}.png"), [0.0, 0.1 * peak])?;
             images.push((format!("{}: |u − f|, 0 to 10% of max |f|", f.name()), src));
             rows.push(vec![
                 f.name().to_string(),
@@ -63,6 +71,6 @@ impl DomainRun<'_> {
         );
         let refs: Vec<(&str, &str)> = images.iter().map(|(a, b)| (a.as_str(), b.as_str())).collect();
         page.images(&refs);
-        Ok(json!(out))
+        Ok(out)
     }
 }

@@ -3,15 +3,17 @@
 //! written as sections of an [`HtmlPage`] plus JSON values.
 //!
 //! Per domain, the [`Step`]s are:
-//! * [`Step::Accuracy`]: boundary values the fit never saw, against the closed form on the disk
-//!   or a high-walk-count WoS solve elsewhere (whose own noise is reported beside the error); WoS
-//!   at the configured walk counts for speed against error, and the WoS time to reach our error
-//!   (extrapolated as `err ∝ walks^-½` from the largest run, the reference noise removed in
-//!   quadrature) over our solve's (by a solver made once per size; its setup is reported apart). Images: ours, WoS at the fewest walks, the reference, both error maps.
-//! * [`Step::Spikes`] (disk only): narrow spikes at the axes and across the wrap, at the demo
+//! * [`Step::Accuracy`]: boundary values the fit never saw, at each configured size, against the
+//!   closed form on the disk or a high-walk-count WoS solve elsewhere (whose own noise is reported
+//!   beside the error; one set of walks serves every case of a size); WoS at the configured walk
+//!   counts for speed against error, and the WoS time to reach our error (extrapolated as
+//!   `err ∝ walks^-½` from the largest run, the reference noise removed in quadrature) over our
+//!   solve's (by a solver made once per size; its setup is reported apart). Images: ours, WoS at
+//!   the fewest walks, the reference, both error maps.
+//! * [`Step::Spikes`] (disk only): narrow spikes at the axes and across the wrap, at the first
 //!   size and twice it, against the closed form.
-//! * [`Step::Harmonic`]: exact harmonic solutions (x² − y², Re (x+iy)³, eˣ cos y), noise-free,
-//!   with the worst pixel beside the rel L2.
+//! * [`Step::Harmonic`]: exact harmonic solutions (x² − y², Re (x+iy)³, eˣ cos y) at each size,
+//!   noise-free, with the worst pixel beside the rel L2.
 //! * [`Step::Culling`]: the culling and rasteriser-budget ablation for 500 input lobes.
 //! * [`Step::Timings`]: solve times for 1/10/100/500 input lobes on the CPU and wgpu.
 //! * [`Step::Baselines`]: the fixed-basis baselines at the kernel's float count.
@@ -28,6 +30,7 @@ pub use accuracy::{CaseResult, WosPoint};
 use crate::boundary::SpanValues;
 use crate::solve::{Solution, SolveSettings, Solver};
 use crate::{Domain, WosOptions, disk, wos};
+use gilo_core::io::Shard;
 use gilo_core::synthetic::Rng;
 use gilo_core::{GiloError, Mixture, Result};
 use gilo_image::{Image, metrics};
@@ -78,10 +81,18 @@ impl Step {
 /// What the demo measures and at which sizes.
 #[derive(Debug, Clone, PartialEq)]
 pub struct DemoConfig {
-    /// Side of the accuracy images, pixels.
-    pub size: u32,
-    /// Walks per pixel of the WoS reference (domains without a closed form).
-    pub reference_walks: u32,
+    /// Image sides of the accuracy and exact-solution steps, pixels; the first is also the
+    /// culling ablation's and, with twice it, the disk's spikes'. At least one.
+    pub sizes: Vec<u32>,
+    /// Walks per pixel of the WoS references (domains without a closed form): one per size of
+    /// [`Self::sizes`], or one for every size; the baselines' 64² reference takes the first.
+    pub reference_walks: Vec<u32>,
+    /// Which pixels a WoS reference runs on, one per size or one for all: stride `k` runs every
+    /// k-th pixel in flat order (a sheared lattice where k does not divide the width), and the
+    /// errors of that size are taken over those pixels; 1 runs all. The same walks per pixel on
+    /// a k-th of the pixels cost a k-th of the time, so a large size can have a reference as
+    /// quiet as a small one's.
+    pub reference_strides: Vec<u32>,
     /// Walks per pixel of the WoS runs for speed against error, ascending.
     pub wos_walks: Vec<u32>,
     /// Image sides of the solve-time table.
@@ -94,10 +105,11 @@ impl Default for DemoConfig {
     /// The full report of `gilo poisson demo`.
     fn default() -> Self {
         Self {
-            size: 128,
-            reference_walks: 4096,
+            sizes: vec![128, 256],
+            reference_walks: vec![16384],
+            reference_strides: vec![1, 5],
             wos_walks: vec![1, 4, 16, 64, 256],
-            timing_sizes: vec![256, 1024],
+            timing_sizes: vec![128, 512],
             steps: Step::ALL.to_vec(),
         }
     }
@@ -118,6 +130,18 @@ impl<'a> DomainRun<'a> {
     /// Fails when the kernel was fitted for another domain.
     pub fn new(name: &str, kernel: Mixture, config: &'a DemoConfig, root: &Path) -> Result<Self> {
         let domain = Domain::builtin(name)?;
+        if config.sizes.is_empty() {
+            return Err(GiloError::InvalidArgument("the demo needs at least one image size".into()));
+        }
+        for (what, list) in [("walk count", &config.reference_walks), ("stride", &config.reference_strides)] {
+            if !(list.len() == 1 || list.len() == config.sizes.len()) || list.contains(&0) {
+                return Err(GiloError::InvalidArgument(format!(
+                    "the demo needs one reference {what} (at least 1) for every size, or one for all; got {list:?} \
+                     for the sizes {:?}",
+                    config.sizes
+                )));
+            }
+        }
         if crate::kernel::kernel_domain(&kernel)?.bbox() != domain.bbox() {
             return Err(GiloError::Format(format!("the {name} kernel was fitted for another domain")));
         }
@@ -168,6 +192,11 @@ impl<'a> DomainRun<'a> {
         }
     }
 
+    /// The first of the configured sizes.
+    fn first_size(&self) -> u32 {
+        self.config.sizes[0]
+    }
+
     fn is_disk(&self) -> bool {
         self.name == "disk"
     }
@@ -190,6 +219,13 @@ impl<'a> DomainRun<'a> {
         Ok(relative)
     }
 
+    /// The pixels errors are taken over at `size`: those of [`Self::mask`] that its reference
+    /// runs on (every [`Self::reference_stride`]-th; all for the closed form).
+    fn error_mask(&self, size: u32) -> Result<Vec<bool>> {
+        let stride = if self.is_disk() { 1 } else { self.reference_stride(size) as usize };
+        Ok(self.mask(size)?.into_iter().enumerate().map(|(p, m)| m && p % stride == 0).collect())
+    }
+
     /// The evaluation mask: interior pixels, and on the disk r ≤ 0.95.
     fn mask(&self, size: u32) -> Result<Vec<bool>> {
         let interior = self.domain.interior(&self.domain.grid(size, size)?);
@@ -200,27 +236,64 @@ impl<'a> DomainRun<'a> {
         Ok(interior.iter().zip(&within).map(|(a, b)| *a && *b).collect())
     }
 
-    /// The reference solution for `g`: the closed form on the disk, else WoS.
-    fn reference(&self, g: &Mixture, size: u32, mask: &[bool]) -> Result<Reference> {
-        let values = SpanValues::new(g, &self.domain.z_spans())?;
-        let f = |z: f64| values.eval(z);
-        let start = std::time::Instant::now();
-        if self.is_disk() {
-            let image = disk::closed_form_image(&f, size, size)?;
-            return Ok(Reference { image, noise: 0.0, seconds: start.elapsed().as_secs_f64() });
-        }
-        let options = WosOptions::accurate(&self.domain);
-        let s = wos::solve_with(&self.domain, &f, size, size, self.config.reference_walks, 7, &options)?;
-        let noise = metrics::norm_ratio(&s.std_error, &s.image, Some(mask))?;
-        Ok(Reference { image: s.image, noise, seconds: s.stats.seconds })
+    /// The boundary values of each case on the domain's spans.
+    fn case_values(&self, cases: &[(&str, Mixture)]) -> Result<Vec<SpanValues>> {
+        let spans = self.domain.z_spans();
+        cases.iter().map(|(_, g)| SpanValues::new(g, &spans)).collect()
     }
 
-    /// A label for the reference in captions.
-    fn reference_label(&self) -> String {
+    /// The reference solutions for boundary functions `gs`: the closed form on the disk, else
+    /// one WoS run for all of them ([`wos::solve_many_with`]).
+    fn references<F: Fn(f64) -> f64 + Sync>(&self, gs: &[F], size: u32, mask: &[bool]) -> Result<Vec<Reference>> {
+        if self.is_disk() {
+            return gs
+                .iter()
+                .map(|f| {
+                    let start = std::time::Instant::now();
+                    let image = disk::closed_form_image(f, size, size)?;
+                    Ok(Reference { image, noise: 0.0, seconds: start.elapsed().as_secs_f64() })
+                })
+                .collect();
+        }
+        let options = WosOptions::accurate(&self.domain);
+        let (walks, stride) = (self.reference_walks(size), Shard::new(0, self.reference_stride(size))?);
+        let runs = wos::solve_many_on(&self.domain, gs, size, size, stride, walks, 7, &options)?;
+        runs.into_iter()
+            .map(|s| {
+                let noise = metrics::norm_ratio(&s.std_error, &s.image, Some(mask))?;
+                Ok(Reference { image: s.image, noise, seconds: s.stats.seconds })
+            })
+            .collect()
+    }
+
+    /// The reference's walks per pixel at `size`: its entry of [`DemoConfig::reference_walks`],
+    /// and the first for a size not configured.
+    fn reference_walks(&self, size: u32) -> u32 {
+        self.per_size(&self.config.reference_walks, size)
+    }
+
+    /// The reference's pixel stride at `size`, as [`Self::reference_walks`] is found.
+    fn reference_stride(&self, size: u32) -> u32 {
+        self.per_size(&self.config.reference_strides, size)
+    }
+
+    /// The entry of a per-size list (one per size, or one for all) for `size`; the first for a
+    /// size not configured.
+    fn per_size(&self, list: &[u32], size: u32) -> u32 {
+        let k = self.config.sizes.iter().position(|&s| s == size).unwrap_or(0);
+        list[k.min(list.len() - 1)]
+    }
+
+    /// A label for the reference at `size` in captions.
+    fn reference_label(&self, size: u32) -> String {
         if self.is_disk() {
             "closed form".into()
         } else {
-            format!("WoS {} walks, ε = 1e-4 of the diagonal", self.config.reference_walks)
+            let stride = match self.reference_stride(size) {
+                1 => String::new(),
+                k => format!(", every {k}th pixel"),
+            };
+            format!("WoS {} walks{stride}, ε = 1e-4 of the diagonal", self.reference_walks(size))
         }
     }
 }
