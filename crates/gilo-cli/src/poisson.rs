@@ -10,7 +10,7 @@ use gilo_image::Filter;
 use gilo_poisson::boundary::{SpanValues, read_boundary};
 use gilo_poisson::harmonic::{self, CHECK_INSET, CHECK_SAMPLES, Harmonic};
 use gilo_poisson::kernel::{DISK_RECIPE, finish_kernel, fit_config, kernel_domain, kernel_slicer};
-use gilo_poisson::reference::{ReferenceSpec, default_z_bins, harmonic_measure_part};
+use gilo_poisson::reference::{ReferenceSpec, SpanBins, default_z_bins, harmonic_measure_part};
 use gilo_poisson::solve::{DEFAULT_BUDGET, SolveMethod, SolveSettings, Solver};
 use gilo_poisson::target::{UnseenTarget, fit_to_unseen_target, slice_target, unseen_rel_l2};
 use gilo_poisson::wos::WosOptions;
@@ -77,7 +77,9 @@ pub struct ReferenceArgs {
     /// z bins (a power of two suits the Haar baseline). Default: the smallest power of two, at
     /// least 128, whose bins span at most the domain's mean half-thickness A/L of boundary arc
     /// (B ≥ L²/A), and at most one bin per pixel of arc: 128 for the disk, occluder and
-    /// open-curve, 256 for the star's thin arms (see `gilo_poisson::reference::default_z_bins`).
+    /// open-curve, 256 for the star's thin arms; raised (past the pixel cap) until every curve's
+    /// span holds two bins, so a small hole keeps slices of its own (see
+    /// `gilo_poisson::reference::default_z_bins`). A count that leaves a curve no bin is an error.
     #[arg(long)]
     z_bins: Option<usize>,
     /// Walks per pixel.
@@ -310,6 +312,8 @@ fn reference(a: ReferenceArgs) -> Result<(), GiloError> {
         Some(b) => b,
         None => default_z_bins(&domain, a.res, a.res)?,
     };
+    // A curve too short for the bins is the domain file's problem (or the bin count's).
+    SpanBins::new(&domain.z_spans(), z_bins).map_err(|e| e.in_file(&a.domain))?;
     let spec = ReferenceSpec { width: a.res, height: a.res, z_bins, walks: a.walks, seed: a.seed, options };
     let start = std::time::Instant::now();
     let part = harmonic_measure_part(&domain, &spec, a.shard.unwrap_or(Shard::WHOLE))?;

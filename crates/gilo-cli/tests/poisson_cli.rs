@@ -170,6 +170,27 @@ fn bad_poisson_input_names_the_file_and_exits_2() {
             "k0.json".into(),
         ),
         (
+            // A hole shorter than one of the asked z bins would get no slice: refused, naming
+            // the domain file.
+            {
+                let tiny = path(&d, "tiny-hole.json");
+                let hole: Vec<String> = (0..12)
+                    .map(|k| std::f64::consts::TAU * f64::from(k) / 12.0)
+                    .map(|a| format!("[{}, {}]", 0.3 + 5e-4 * a.cos(), 0.2 + 5e-4 * a.sin()))
+                    .collect();
+                let square = "[[-1, -1], [1, -1], [1, 1], [-1, 1]]";
+                let json = format!(
+                    r#"{{"curves": [{{"points": {square}, "closed": true}}, {{"points": [{}], "closed": true}}]}}"#,
+                    hole.join(", ")
+                );
+                std::fs::write(&tiny, json).unwrap();
+                ["poisson", "reference", "--domain", &tiny, "--res", "8", "--z-bins", "128", "--walks", "4", "-o", &out]
+                    .map(String::from)
+                    .to_vec()
+            },
+            "tiny-hole.json".into(),
+        ),
+        (
             // A reference of another domain (its z spans differ) is refused before fitting.
             {
                 let square = path(&d, "square.ref.safetensors");

@@ -60,7 +60,7 @@ fn files_of_the_older_format_still_read() {
     let opts = WosOptions::for_domain(&occ).with_footprint(Filter::Pixel);
     let now = reference::harmonic_measure_with(&occ, 9, 9, 8, 20, 3, &opts).unwrap();
     assert_eq!(old.domain, None);
-    let bins = reference::SpanBins::new(&occ.z_spans(), 8);
+    let bins = reference::SpanBins::new(&occ.z_spans(), 8).unwrap();
     let whole: Vec<usize> = (0..8).filter(|&b| bins.is_whole(b)).collect();
     assert_eq!(whole, [0, 1, 2, 3, 4, 5, 7]);
     let keep = |r: &ReferenceVolume| ReferenceVolume {
@@ -186,7 +186,7 @@ fn shipped_recipes_use_the_default_bins() {
 fn a_bin_across_two_spans_reads_its_own_spans_density() {
     use gilo_poisson::reference::SpanBins;
     let spans = [ZSpan { lo: 0.0, hi: 0.33, closed: true }, ZSpan { lo: 0.33, hi: 1.0, closed: true }];
-    let bins = SpanBins::new(&spans, 10);
+    let bins = SpanBins::new(&spans, 10).unwrap();
     let mut rng = gilo_core::synthetic::Rng::new(3);
     let walks = 1_000_000u32;
     let mut counts = [0u32; 10];

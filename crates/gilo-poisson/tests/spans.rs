@@ -173,3 +173,53 @@ fn binned_boundary_values_agree_with_the_full_sum() {
     println!("binned values: worst difference {worst:.2e} of a peak {peak:.2}");
     assert!(peak > 100.0 && worst <= 1e-6 * peak, "{worst} of {peak}");
 }
+
+/// A hole shorter than one z bin: an explicit bin count that leaves its span no bin centre is
+/// refused, naming the curve; the default count gives it bins, and the interior pixel next to
+/// the hole (a pixel centre sits in it) sees its harmonic measure there (with 128 bins its exits would have been dropped).
+#[test]
+fn a_hole_shorter_than_a_bin_gets_bins_of_its_own() {
+    let square = Curve { points: vec![[-1.0, -1.0], [1.0, -1.0], [1.0, 1.0], [-1.0, 1.0]], closed: true };
+    let hole_centre = [0.3125, 0.1875];
+    let d = Domain::new(vec![square, circle(hole_centre, 5e-4, 12)]).unwrap();
+    let spans = d.z_spans();
+    let centres_on =
+        |b: usize, s: &ZSpan| (0..b).filter(|k| (s.lo..s.hi).contains(&((*k as f64 + 0.5) / b as f64))).count();
+    let mut refused = 0;
+    for b in [128, 256, 512, 1024] {
+        let bins = gilo_poisson::reference::SpanBins::new(&spans, b);
+        if centres_on(b, &spans[1]) == 0 {
+            let err = bins.unwrap_err().to_string();
+            assert!(err.contains("curve 1") && err.contains("z bins"), "{err}");
+            refused += 1;
+        } else {
+            assert!(bins.is_ok(), "{b} bins");
+        }
+    }
+    assert!(refused > 0, "the hole is shorter than the bins tried");
+
+    let (res, walks) = (16u32, 400u32);
+    let b = gilo_poisson::reference::default_z_bins(&d, res, res).unwrap();
+    assert!(centres_on(b, &spans[1]) >= 2, "{b} default bins");
+    let volume = gilo_poisson::reference::harmonic_measure(&d, res, res, b, walks, 3).unwrap();
+    let grid = volume.grid().unwrap();
+    let nearest = (0..grid.pixels())
+        .filter(|&p| volume.mask[p] != 0.0)
+        .min_by(|&p, &q| {
+            let dist = |p: usize| {
+                let c = grid.centre_of(p);
+                (c[0] - hole_centre[0]).hypot(c[1] - hole_centre[1])
+            };
+            dist(p).total_cmp(&dist(q))
+        })
+        .unwrap();
+    let on_hole: f64 = (0..b)
+        .filter(|&k| (spans[1].lo..spans[1].hi).contains(&volume.z_of(k)))
+        .map(|k| f64::from(volume.density(nearest, k)) * volume.dz())
+        .sum();
+    let total: f64 = volume.column(nearest).iter().sum::<f64>() * volume.dz();
+    println!("{b} bins; the pixel by the hole sends {on_hole:.3} of its walks there (total {total:.3})");
+    // Σ P_b Δz is 1 but for the bin straddling the two spans' meeting point: its sliver of the
+    // other span is left out, and its density is over its width on its own span (SpanBins).
+    assert!(on_hole > 0.05 && (total - 1.0).abs() < 0.05, "hole {on_hole}, total {total}");
+}

@@ -33,7 +33,10 @@ pub struct ReferenceSpec {
 /// `A/L` of boundary arc (`L/B ≤ A/L`, so `B ≥ L²/A`; `A` the interior's area, `L` the boundary
 /// length, both faces of a slit counted), with two caps above the floor: one bin per pixel of
 /// arc (`B ≤ L/h`, `h` the larger pixel side, rounded up to a power of two), past which bins
-/// only add noise, and [`MAX_DEFAULT_FLOATS`] values in the whole reference.
+/// only add noise, and [`MAX_DEFAULT_FLOATS`] values in the whole reference. Then it doubles,
+/// past the first cap but not the second, until every curve's span holds two bin centres, so
+/// that a short curve (a small hole) has slices of its own ([`SpanBins::new`] refuses a curve
+/// with none).
 ///
 /// Near the boundary the harmonic measure of a pixel at distance `d` spans about `d` of arc, so
 /// bins blur the kernel over a rim band of about a bin's arc, `L/B` wide and `L²/B` in area. On a
@@ -52,8 +55,23 @@ pub fn default_z_bins(domain: &Domain, width: u32, height: u32) -> Result<usize>
     let cap = pow2(length / hx.max(hy)).min(prev_pow2(memory)).max(MIN_Z_BINS);
     let area = domain.area();
     let wanted = if area > 0.0 { pow2(length * length / area) } else { MIN_Z_BINS };
-    Ok(wanted.clamp(MIN_Z_BINS, cap))
+    // A curve needs bins of its own to get slices in the fit: that count passes the per-pixel
+    // cap (a hole under a pixel of arc still has harmonic measure), not the memory one.
+    let shortest = domain.z_spans().iter().map(|s| s.period()).fold(1.0, f64::min);
+    let per_curve = pow2(MIN_BINS_PER_SPAN / shortest).min(prev_pow2(memory));
+    let bins = wanted.clamp(MIN_Z_BINS, cap);
+    if per_curve > bins {
+        tracing::warn!(
+            shortest_span = shortest,
+            "a curve spans {shortest:.2e} of z: the z bins are raised from {bins} to {per_curve} so that it has bins \
+             of its own, and the fit draws more slices a step with them"
+        );
+    }
+    Ok(bins.max(per_curve))
 }
+
+/// The fewest bin centres [`default_z_bins`] gives the span of each curve.
+const MIN_BINS_PER_SPAN: f64 = 2.0;
 
 /// The fewest z bins [`default_z_bins`] gives.
 const MIN_Z_BINS: usize = 128;
@@ -118,7 +136,7 @@ pub fn harmonic_measure_part(
         return Err(GiloError::InvalidArgument("z_bins must be at least 1".into()));
     }
     let grid = domain.grid(spec.width, spec.height)?;
-    let bins = SpanBins::new(&domain.z_spans(), z_bins);
+    let bins = SpanBins::new(&domain.z_spans(), z_bins)?;
     let run = PixelRun { domain, grid: &grid, shard, walks: spec.walks, seed: spec.seed, opts: &spec.options };
     let (hist, stats) = run_pixels(
         &run,
@@ -172,11 +190,21 @@ pub struct SpanBins {
 }
 
 impl SpanBins {
-    /// `z_bins` bins over `spans` (sorted, covering `[0, 1)`).
-    pub fn new(spans: &[crate::domain::ZSpan], z_bins: usize) -> Self {
+    /// `z_bins` bins over `spans` (sorted, covering `[0, 1)`). Fails when a span holds no bin's
+    /// centre: that curve would have no slice of its own in the fit, and its exits would be
+    /// dropped.
+    pub fn new(spans: &[crate::domain::ZSpan], z_bins: usize) -> Result<Self> {
         let b = z_bins as f64;
         let span_of_bin: Vec<usize> =
             (0..z_bins).map(|k| crate::domain::span_of(spans, (k as f64 + 0.5) / b)).collect();
+        if let Some((c, span)) = spans.iter().enumerate().find(|(c, _)| !span_of_bin.contains(c)) {
+            return Err(GiloError::InvalidArgument(format!(
+                "curve {c} (counting from 0 in the domain's order) spans {:.3e} of z, under one of the {z_bins} \
+                 z bins, so it would get no slice of the fit: use at least {} z bins",
+                span.period(),
+                ((2.0 / span.period()).ceil() as usize).next_power_of_two()
+            )));
+        }
         let width_fractions = span_of_bin
             .iter()
             .enumerate()
@@ -186,7 +214,7 @@ impl SpanBins {
                 if lo >= spans[c].lo && hi <= spans[c].hi { 1.0 } else { (inside * b).clamp(0.0, 1.0) }
             })
             .collect();
-        Self { spans: spans.to_vec(), span_of_bin, width_fractions }
+        Ok(Self { spans: spans.to_vec(), span_of_bin, width_fractions })
     }
 
     /// The bin of an exit at `z` in `[0, 1)`, or `None` when `z` lies on another span than its
