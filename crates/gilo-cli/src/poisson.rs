@@ -36,8 +36,9 @@ pub enum PoissonCommand {
     /// Checks a kernel against exact solutions: harmonic functions of the plane, whose boundary
     /// values make them the solution on any domain (no Monte Carlo noise).
     Check(CheckArgs),
-    /// The whole pipeline on `disk`, `star`, `occluder` and `open-curve`: accuracy, WoS, exact harmonic
-    /// solutions, culling and budget, timings, baselines → report.html.
+    /// The whole pipeline on `disk`, `star`, `occluder`, `open-curve` and `octopus`: accuracy
+    /// against WoS at 128² and 256², exact harmonic solutions, culling and budget, timings,
+    /// baselines → report.html.
     Demo(crate::poisson_demo::PoissonDemoArgs),
 }
 

@@ -54,8 +54,10 @@ pub struct PoissonDemoArgs {
     reference_walks: Vec<u32>,
     /// Which pixels each size's reference runs on, one per size or one for all: every k-th in
     /// flat order (a sheared lattice at widths k does not divide), errors taken over those; 1 for
-    /// all. The default 1,5 gives 256² the walks per pixel of 128² in 0.8× its time.
-    #[arg(long, value_delimiter = ',', default_value = "1,5")]
+    /// all. Default: every pixel at the first size, and at a larger one the smallest k ≥ (size /
+    /// first)² that does not divide it (5 at 256² after 128²: the walks per pixel of 128² in 0.8×
+    /// its time).
+    #[arg(long, value_delimiter = ',')]
     reference_strides: Vec<u32>,
     /// Image sides of the solve-time table.
     #[arg(long, value_delimiter = ',', default_value = "128,512")]

@@ -242,14 +242,20 @@ impl DomainRun<'_> {
             &rows,
         );
         if let Some(c) = cases.first() {
+            let reference = if self.is_disk() {
+                "Reference: the closed form.".to_string()
+            } else {
+                format!(
+                    "Reference: {}, one run of {:.0} s for every case.",
+                    self.reference_label(size),
+                    c.reference_seconds
+                )
+            };
             page.paragraph(&format!(
                 "Ours solve: one solve (median of 5) by a solver made once for this size, as a user would hold one; \
                  making it (the interior, the unit response K[1] and the boundary layer) took {:.2} ms, once for \
-                 every case. The time ratio is WoS's time for our error over ours solve. Reference: {}, one run of \
-                 {:.0} s for every case.",
+                 every case. The time ratio is WoS's time for our error over ours solve. {reference}",
                 1e3 * c.setup_seconds,
-                self.reference_label(size),
-                c.reference_seconds
             ));
         }
         let mut series = Vec::new();

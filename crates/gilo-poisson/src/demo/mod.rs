@@ -91,7 +91,7 @@ pub struct DemoConfig {
     /// k-th pixel in flat order (a sheared lattice where k does not divide the width), and the
     /// errors of that size are taken over those pixels; 1 runs all. The same walks per pixel on
     /// a k-th of the pixels cost a k-th of the time, so a large size can have a reference as
-    /// quiet as a small one's.
+    /// quiet as a small one's. Empty: [`auto_stride`] for each size.
     pub reference_strides: Vec<u32>,
     /// Walks per pixel of the WoS runs for speed against error, ascending.
     pub wos_walks: Vec<u32>,
@@ -107,7 +107,7 @@ impl Default for DemoConfig {
         Self {
             sizes: vec![128, 256],
             reference_walks: vec![16384],
-            reference_strides: vec![1, 5],
+            reference_strides: Vec::new(),
             wos_walks: vec![1, 4, 16, 64, 256],
             timing_sizes: vec![128, 512],
             steps: Step::ALL.to_vec(),
@@ -133,8 +133,11 @@ impl<'a> DomainRun<'a> {
         if config.sizes.is_empty() {
             return Err(GiloError::InvalidArgument("the demo needs at least one image size".into()));
         }
-        for (what, list) in [("walk count", &config.reference_walks), ("stride", &config.reference_strides)] {
-            if !(list.len() == 1 || list.len() == config.sizes.len()) || list.contains(&0) {
+        for (what, list, may_be_empty) in
+            [("walk count", &config.reference_walks, false), ("stride", &config.reference_strides, true)]
+        {
+            let fits = list.len() == 1 || list.len() == config.sizes.len() || (may_be_empty && list.is_empty());
+            if !fits || list.contains(&0) {
                 return Err(GiloError::InvalidArgument(format!(
                     "the demo needs one reference {what} (at least 1) for every size, or one for all; got {list:?} \
                      for the sizes {:?}",
@@ -272,9 +275,13 @@ impl<'a> DomainRun<'a> {
         self.per_size(&self.config.reference_walks, size)
     }
 
-    /// The reference's pixel stride at `size`, as [`Self::reference_walks`] is found.
+    /// The reference's pixel stride at `size`, as [`Self::reference_walks`] is found, or by
+    /// [`auto_stride`] when none is configured.
     fn reference_stride(&self, size: u32) -> u32 {
-        self.per_size(&self.config.reference_strides, size)
+        match self.config.reference_strides.as_slice() {
+            [] => auto_stride(self.first_size(), size),
+            strides => self.per_size(strides, size),
+        }
     }
 
     /// The entry of a per-size list (one per size, or one for all) for `size`; the first for a
@@ -296,6 +303,27 @@ impl<'a> DomainRun<'a> {
             format!("WoS {} walks{stride}, ε = 1e-4 of the diagonal", self.reference_walks(size))
         }
     }
+}
+
+/// The default reference stride at `size`² when the first size is `first`²: every pixel at
+/// `first` or below; above it the smallest `k ≥ (size/first)²` that does not divide `size`, so
+/// the reference costs no more than the first size's and its lattice is sheared rather than a
+/// set of columns (256² after 128²: every 5th pixel).
+///
+/// ```
+/// use gilo_poisson::demo::auto_stride;
+/// assert_eq!([auto_stride(128, 128), auto_stride(128, 256), auto_stride(40, 80), auto_stride(128, 64)], [1, 5, 6, 1]);
+/// assert_eq!([auto_stride(100, 300), auto_stride(100, 200)], [9, 6]); // 4 and 5 divide 200
+/// ```
+pub fn auto_stride(first: u32, size: u32) -> u32 {
+    if size <= first {
+        return 1;
+    }
+    let mut k = (f64::from(size) / f64::from(first)).powi(2).ceil() as u32;
+    while size.is_multiple_of(k) {
+        k += 1;
+    }
+    k
 }
 
 /// A reference solution, its own relative noise (0 for the closed form) and its time.
